@@ -1,0 +1,175 @@
+"""Speed benchmark: per-frame teach and repeat steps at 640x480, against a reference.
+
+The reference is the straightforward implementation of the same step
+(``GistConfig(mode="exact")``: one full-size complex inverse FFT per filter, every pixel
+averaged) with everything else unchanged. Frames are rendered by :mod:`gisthoming.synthetic`
+so the benchmark needs no data. Run on one thread: ``gisthoming bench`` starts this module in a
+child process with the BLAS/OpenMP thread counts set to 1 (scipy.fft is always called with
+``workers=1``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gisthoming.config import Config, GistConfig
+from gisthoming.repeat import Repeater
+from gisthoming.routefile import route_size_report, save_route
+from gisthoming.synthetic import CorridorWorld, repeat_run, teach_run
+from gisthoming.teach import Teacher
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _time(fn: Callable[[], object], repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def _frames(n: int) -> tuple[list[NDArray[np.uint8]], list[NDArray[np.uint8]]]:
+    corridor = CorridorWorld(length_m=6.0, seed=3).build()
+    step = 5.0 / max(1, n - 1)
+    taught = teach_run(corridor, step_m=step, start_m=0.5, end_m=5.5, width=640, height=480)
+    again = repeat_run(corridor, step_m=step, start_m=0.5, end_m=5.5, width=640, height=480)
+    return list(taught.frames), list(again.frames)
+
+
+def _teach_and_repeat(
+    config: Config, taught: Sequence[NDArray[np.uint8]], again: Sequence[NDArray[np.uint8]],
+    repeat_frames: int,
+) -> dict[str, Any]:
+    teacher = Teacher(config)
+    teach_ms = [0.0] * len(taught)
+    for k, frame in enumerate(taught):
+        t0 = time.perf_counter()
+        teacher.add(frame)
+        teach_ms[k] = (time.perf_counter() - t0) * 1e3
+    route = teacher.finish()
+    repeater = Repeater(route)
+    frames = list(again)[:repeat_frames]
+    repeater.step(frames[0])  # warm-up
+    repeater.reset()
+    repeat_ms = []
+    for frame in frames:
+        t0 = time.perf_counter()
+        repeater.step(frame)
+        repeat_ms.append((time.perf_counter() - t0) * 1e3)
+    return {"route": route, "teach_ms": teach_ms[1:], "repeat_ms": repeat_ms}
+
+
+def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any]:
+    """Measure and return the figures (see module docstring for what is timed).
+
+    Parameters
+    ----------
+    frames : int
+        Frames taught and repeated by gisthoming's default configuration.
+    reference_frames : int
+        Frames repeated by the reference implementation (it is slow).
+    """
+    taught, again = _frames(frames)
+    cfg = Config()
+    fast = _teach_and_repeat(cfg, taught, again, len(again))
+    ref_cfg = dataclasses.replace(cfg, gist=GistConfig(mode="exact"))
+    ref = _teach_and_repeat(ref_cfg, taught[:: max(1, len(taught) // reference_frames)],
+                            again, reference_frames)
+    # Stage breakdown of the fast repeat step on one frame.
+    rep = Repeater(fast["route"])
+    from gisthoming.preprocess import working_image
+
+    frame = again[len(again) // 2]
+    working, crop = working_image(frame, cfg.image)
+    maps = rep.extractor.maps(working)
+    stages = {
+        "working_image_ms": statistics.median(_time(lambda: working_image(frame, cfg.image), 30)),
+        "gist_maps_ms": statistics.median(_time(lambda: rep.extractor.maps(working), 30)),
+        "search_localize_control_ms": statistics.median(
+            _time(lambda: rep.step_maps(maps, crop, frame.shape[1]), 30)
+        ),
+    }
+    repeat_med = statistics.median(fast["repeat_ms"])
+    ref_med = statistics.median(ref["repeat_ms"])
+    teach_med = statistics.median(fast["teach_ms"])
+    route = fast["route"]
+    size = {}
+    for storage in ("float32", "float16", "q8"):
+        import tempfile
+
+        r = dataclasses.replace(
+            route,
+            config=dataclasses.replace(
+                route.config, teach=dataclasses.replace(route.config.teach, storage=storage)
+            ),
+        )
+        with tempfile.TemporaryDirectory() as tmp:
+            n = save_route(r, os.path.join(tmp, "bench.route"))
+        size[storage] = route_size_report(r, n)["bytes_per_segment"]
+    return {
+        "frame_size": [640, 480],
+        "frames": len(fast["repeat_ms"]),
+        "reference_frames": len(ref["repeat_ms"]),
+        "repeat_ms_median": round(repeat_med, 3),
+        "repeat_ms_p90": round(float(np.percentile(fast["repeat_ms"], 90)), 3),
+        "reference_repeat_ms_median": round(ref_med, 3),
+        "speedup": round(ref_med / repeat_med, 2),
+        "teach_ms_median": round(teach_med, 3),
+        "teach_fps": round(1000.0 / teach_med, 1),
+        "reference_teach_fps": round(1000.0 / statistics.median(ref["teach_ms"]), 2),
+        "stages": {k: round(v, 3) for k, v in stages.items()},
+        "segments": list(route.segments),
+        "bytes_per_segment": {k: round(v, 1) for k, v in size.items()},
+        "threads": {v: os.environ.get(v, "") for v in THREAD_VARIABLES},
+        "machine": f"{platform.machine()} {platform.processor() or platform.system()}, "
+        f"Python {platform.python_version()}, numpy {np.__version__}",
+    }
+
+
+def format_report(r: dict[str, Any]) -> str:
+    """Human-readable table of :func:`run_benchmark`'s figures."""
+    s = r["stages"]
+    lines = [
+        f"gisthoming bench: {r['frame_size'][0]}x{r['frame_size'][1]} frames, one thread",
+        f"  repeat step (gist maps, 3-path search, localization, control)",
+        f"    gisthoming   median {r['repeat_ms_median']:8.2f} ms  "
+        f"(p90 {r['repeat_ms_p90']:.2f} ms, {r['frames']} frames)",
+        f"    reference    median {r['reference_repeat_ms_median']:8.2f} ms  "
+        f"(one full-size inverse FFT per filter, {r['reference_frames']} frames)",
+        f"    speedup      {r['speedup']:.1f}x",
+        f"    stages       working image {s['working_image_ms']:.2f} ms, gist maps "
+        f"{s['gist_maps_ms']:.2f} ms, search+localize+control "
+        f"{s['search_localize_control_ms']:.2f} ms",
+        f"  teach step     median {r['teach_ms_median']:.2f} ms = {r['teach_fps']:.0f} frames/s "
+        f"(reference {r['reference_teach_fps']:.1f} frames/s)",
+        "  route size     "
+        + ", ".join(f"{k} {v / 1024:.2f} KB" for k, v in r["bytes_per_segment"].items())
+        + " per segment (3 paths)",
+        f"  machine        {r['machine']}",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the child process: ``python -m gisthoming.bench [--json]``."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    report = run_benchmark()
+    print(json.dumps(report, indent=2) if "--json" in args else format_report(report))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

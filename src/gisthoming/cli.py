@@ -1,0 +1,371 @@
+"""The ``gisthoming`` command line: teach, repeat, info, gist, bench, demo.
+
+Argument parsing stays here; the work is done by the library. User errors (a missing file, a
+corrupt route, a bad option) print one line ``gisthoming: error: ...`` and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Any
+
+from gisthoming.config import Config
+from gisthoming.errors import GisthomingError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> Any:  # noqa: D102 - argparse API
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"gisthoming: error: {message}\n")
+
+
+def _progress(total: int | None, desc: str, quiet: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="frame", disable=quiet or None, file=sys.stderr,
+                dynamic_ncols=True, leave=False)
+
+
+def _config_from_args(args: argparse.Namespace) -> Config:
+    cfg = Config()
+    if getattr(args, "config", None):
+        path = Path(args.config)
+        try:
+            cfg = Config.from_dict(json.loads(path.read_text()))
+        except OSError as exc:
+            raise GisthomingError(f"cannot read configuration {path}: {exc.strerror}") from exc
+        except json.JSONDecodeError as exc:
+            raise GisthomingError(f"configuration {path} is not valid JSON: {exc}") from exc
+    changes: dict[str, Any] = {}
+    for key, attr in (
+        ("teach.threshold_rad", "threshold"),
+        ("teach.n_components", "components"),
+        ("teach.storage", "storage"),
+        ("teach.path_offsets", "paths"),
+        ("repeat.fusion", "fusion"),
+        ("control.gain", "gain"),
+        ("control.forward_speed", "speed"),
+        ("control.max_angular", "max_angular"),
+    ):
+        value = getattr(args, attr, None)
+        if value is not None:
+            changes[key] = value
+    return cfg.replace(**changes) if changes else cfg.validate()
+
+
+def _offsets(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers (e.g. -75,0,75), got {text!r}"
+        ) from None
+
+
+# --- teach -----------------------------------------------------------------------------------
+
+
+def cmd_teach(args: argparse.Namespace) -> int:
+    """Build a route from a frame source and write it."""
+    from gisthoming.routefile import route_size_report, save_route
+    from gisthoming.sources import open_source
+    from gisthoming.teach import Teacher
+
+    cfg = _config_from_args(args)
+    out = Path(args.output)
+    if out.is_dir():
+        raise GisthomingError(f"output {out} is a folder; give a file name such as route.route")
+    teacher = Teacher(cfg)
+    with open_source(args.source) as source, _progress(source.length, "teach", args.quiet) as bar:
+        for frame in source:
+            teacher.add(
+                frame.image,
+                timestamp=frame.timestamp,
+                forward_speed=frame.forward_speed,
+                turn_rate=frame.turn_rate,
+            )
+            bar.update(1)
+        description = source.description
+    route = teacher.finish({"source": description})
+    n_bytes = save_route(route, out)
+    report = route_size_report(route, n_bytes)
+    skipped = route.metadata.get("blank_frames_skipped", 0)
+    print(
+        f"taught {route.n_frames} frames from {description}"
+        + (f" ({skipped} blank frames skipped)" if skipped else "")
+        + f"\nsegments per path: {', '.join(map(str, route.segments))}"
+        f"\nwrote {out}: {n_bytes} bytes, {report['bytes_per_segment'] / 1024:.2f} KB per segment"
+        f" ({route.n_paths} paths, {report['storage']})"
+    )
+    return 0
+
+
+# --- repeat ----------------------------------------------------------------------------------
+
+
+@contextmanager
+def _jsonl(target: str | None) -> Iterator[IO[str] | None]:
+    if target is None:
+        yield None
+    elif target == "-":
+        yield sys.stdout
+    else:
+        path = Path(target)
+        try:
+            handle = path.open("w", encoding="utf-8")
+        except OSError as exc:
+            raise GisthomingError(f"cannot write {path}: {exc.strerror}") from exc
+        with handle:
+            yield handle
+
+
+def cmd_repeat(args: argparse.Namespace) -> int:
+    """Follow a route on a frame source, printing per-frame results."""
+    import dataclasses
+
+    from gisthoming.repeat import Repeater
+    from gisthoming.routefile import load_route
+    from gisthoming.sources import open_source
+
+    route = load_route(args.route)
+    cfg = route.config
+    overrides = {"repeat.fusion": args.fusion, "control.gain": args.gain,
+                 "control.forward_speed": args.speed, "control.max_angular": args.max_angular}
+    changes = {k: v for k, v in overrides.items() if v is not None}
+    if changes:
+        cfg = cfg.replace(**changes)
+    repeater = Repeater(route, repeat=cfg.repeat, control=cfg.control)
+    last = None
+    first_finished = None
+    frames = 0
+    with (
+        open_source(args.source) as source,
+        _jsonl(args.jsonl) as sink,
+        _progress(source.length, "repeat", args.quiet or args.jsonl == "-") as bar,
+    ):
+        for frame in source:
+            result = repeater.step(frame.image)
+            frames += 1
+            if result.finished and first_finished is None:
+                first_finished = result.frame
+            if sink is not None:
+                record = result.to_dict(curves=args.curves)
+                record["name"] = frame.name
+                if frame.timestamp is not None:
+                    record["timestamp"] = frame.timestamp
+                sink.write(json.dumps(record) + "\n")
+            bar.update(1)
+            bar.set_postfix(segment=result.segment, progress=f"{result.progress:.2f}")
+            last = result
+        description = source.description
+    if last is None:
+        raise GisthomingError(f"{description} gave no frames")
+    summary = {
+        "frames": frames,
+        "final_segments": [p.segment for p in last.paths],
+        "segments": list(route.segments),
+        "progress": round(last.progress, 4),
+        "finished": last.finished,
+        "finished_at_frame": first_finished,
+    }
+    out = sys.stderr if args.jsonl == "-" else sys.stdout
+    if args.json_summary:
+        print(json.dumps(summary), file=out)
+    else:
+        state = (f"finished at frame {first_finished}" if last.finished else "not finished")
+        print(
+            f"repeated {frames} frames of {description}: progress {last.progress:.1%}, "
+            f"segments {', '.join(f'{p.segment + 1}/{n}' for p, n in zip(last.paths, route.segments, strict=True))}, "
+            f"{state}",
+            file=out,
+        )
+    _ = dataclasses  # keep import local for speed of the CLI start
+    return 0
+
+
+# --- info ------------------------------------------------------------------------------------
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Describe a route file."""
+    from gisthoming.routefile import load_route, route_size_report
+
+    route = load_route(args.route)
+    n_bytes = Path(args.route).stat().st_size
+    report = route_size_report(route, n_bytes)
+    cfg = route.config
+    info = {
+        **report,
+        "file": str(args.route),
+        "n_frames": route.n_frames,
+        "input_size": list(route.input_size),
+        "path_offsets_px": list(cfg.teach.path_offsets),
+        "frames_per_segment": [
+            round(route.n_frames / n, 2) for n in route.segments
+        ],
+        "motion_known": route.motion.known,
+        "config": cfg.to_dict(),
+        "metadata": route.metadata,
+    }
+    if args.json:
+        print(json.dumps(info, indent=2, default=list))
+        return 0
+    g, t = cfg.gist, cfg.teach
+    print(
+        f"route {args.route}\n"
+        f"  taught from     {route.metadata.get('source', '?')} ({route.n_frames} frames, "
+        f"{route.input_size[0]}x{route.input_size[1]})\n"
+        f"  paths           {route.n_paths} (window centres at {', '.join(map(str, t.path_offsets))} px)\n"
+        f"  segments        {', '.join(map(str, route.segments))} "
+        f"(frames per segment {', '.join(map(str, info['frames_per_segment']))})\n"
+        f"  size            {n_bytes} bytes, {report['bytes_per_segment'] / 1024:.2f} KB per segment "
+        f"({report['storage']})\n"
+        f"  working image   {cfg.image.width}x{cfg.image.height}, window {t.window[0]}x{t.window[1]}\n"
+        f"  gist            {g.n_filters} filters {tuple(g.orientations)}, grid "
+        f"{g.grid[0]}x{g.grid[1]}, {g.size} floats, mode {g.mode}\n"
+        f"  segmentation    threshold {t.threshold_rad} rad, k = {t.n_components} components\n"
+        f"  motion          {'recorded' if route.motion.known else 'not recorded'}"
+    )
+    return 0
+
+
+# --- gist ------------------------------------------------------------------------------------
+
+
+def cmd_gist(args: argparse.Namespace) -> int:
+    """Print descriptors of images."""
+    from gisthoming.gist import GistExtractor
+    from gisthoming.lmgist import lmgist
+    from gisthoming.preprocess import working_image
+    from gisthoming.sources import ImageFolder
+
+    cfg = Config()
+    extractor = GistExtractor(cfg.image, cfg.gist, cfg.image.height)
+    results = []
+    source = ImageFolder.from_files([Path(p) for p in args.images])
+    for frame, name in zip(source, args.images, strict=True):
+        if args.lmgist:
+            d = lmgist(frame.image)
+        else:
+            working, _ = working_image(frame.image, cfg.image)
+            d = extractor.maps(working).descriptor(0, cfg.image.width)
+        results.append({"image": name, "descriptor": [round(float(v), 7) for v in d]})
+    if args.json:
+        print(json.dumps(results))
+    else:
+        for r in results:
+            print(r["image"], " ".join(f"{v:.7g}" for v in r["descriptor"]))
+    return 0
+
+
+# --- bench / demo ----------------------------------------------------------------------------
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run the benchmark in a child process limited to one thread."""
+    from gisthoming.bench import THREAD_VARIABLES
+
+    env = dict(os.environ, **{v: "1" for v in THREAD_VARIABLES})
+    cmd = [sys.executable, "-m", "gisthoming.bench"] + (["--json"] if args.json else [])
+    if not args.json:
+        print("benchmarking (about a minute)...", file=sys.stderr)
+    return subprocess.call(cmd, env=env)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Teach and repeat on a rendered corridor; write the route, a log and a picture."""
+    from gisthoming.demo import run_demo
+
+    return run_demo(Path(args.out), quiet=args.quiet)
+
+
+# --- parser ----------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    p = _Parser(
+        prog="gisthoming",
+        description="Mapless monocular visual teach-and-repeat with Gabor-gist eigensegments.",
+    )
+    from gisthoming import __version__
+
+    p.add_argument("--version", action="version", version=f"gisthoming {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sources = "a folder of images (sorted by name), a video file, or camera:N"
+    t = sub.add_parser("teach", help="build a route from frames", description=cmd_teach.__doc__)
+    t.add_argument("source", help=sources)
+    t.add_argument("-o", "--output", required=True, help="route file to write (e.g. hall.route)")
+    t.add_argument("--threshold", type=float, help="segment threshold in rad (default 0.1)")
+    t.add_argument("--components", type=int, help="principal components per segment (2)")
+    t.add_argument("--paths", type=_offsets, help="window centre offsets in px (-75,0,75)")
+    t.add_argument("--storage", choices=("float32", "float16", "q8"), help="(float16)")
+    t.add_argument("--config", help="JSON file with configuration sections (see README)")
+    t.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=cmd_teach)
+
+    r = sub.add_parser("repeat", help="follow a route on frames", description=cmd_repeat.__doc__)
+    r.add_argument("route", help="route file written by 'gisthoming teach'")
+    r.add_argument("source", help=sources)
+    r.add_argument("--jsonl", help="write one JSON object per frame to FILE ('-' = stdout)")
+    r.add_argument("--curves", action="store_true", help="include similarity curves in --jsonl")
+    r.add_argument("--json-summary", action="store_true", help="print the summary as JSON")
+    r.add_argument("--fusion", choices=("weighted_mean", "weighted_median", "centre"))
+    r.add_argument("--gain", type=float, help="steering gain in 1/s (default 1.0)")
+    r.add_argument("--speed", type=float, help="forward speed in m/s (default 0.3)")
+    r.add_argument("--max-angular", type=float, help="angular velocity limit in rad/s (0.6)")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_repeat)
+
+    i = sub.add_parser("info", help="describe a route file", description=cmd_info.__doc__)
+    i.add_argument("route")
+    i.add_argument("--json", action="store_true", help="machine-readable output")
+    i.set_defaults(func=cmd_info)
+
+    g = sub.add_parser("gist", help="descriptors of images", description=cmd_gist.__doc__)
+    g.add_argument("images", nargs="+", metavar="IMAGE")
+    g.add_argument("--lmgist", action="store_true",
+                   help="the original LMgist descriptor (256x256, 512 floats)")
+    g.add_argument("--json", action="store_true", help='[{"image": ..., "descriptor": [...]}]')
+    g.set_defaults(func=cmd_gist)
+
+    b = sub.add_parser("bench", help="measure per-frame speed", description=cmd_bench.__doc__)
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench)
+
+    d = sub.add_parser("demo", help="teach and repeat a rendered corridor",
+                       description=cmd_demo.__doc__)
+    d.add_argument("--out", default="gisthoming-demo", help="output folder (gisthoming-demo)")
+    d.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except GisthomingError as exc:
+        print(f"gisthoming: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("gisthoming: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

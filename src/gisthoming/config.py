@@ -1,0 +1,310 @@
+"""The one configuration object, with the thesis's defaults (Table 4.1).
+
+Every number the algorithms use lives here. The sections are:
+
+* :class:`ImageConfig` -- how an input frame becomes the working image (thesis 4.3).
+* :class:`GistConfig` -- the Gabor-gist descriptor (thesis 2.2).
+* :class:`TeachConfig` -- paths, segmentation threshold, eigensegments (thesis 3.1).
+* :class:`RepeatConfig` -- localization window, fusion, finishing (thesis 3.2).
+* :class:`ControlConfig` -- the proportional steering controller (thesis eq. 3.2).
+
+A route file stores ``image``, ``gist`` and ``teach`` (everything needed to repeat); ``repeat``
+and ``control`` may be changed at repeat time without re-teaching.
+
+Convention (used everywhere in gisthoming): image x grows to the right. A positive heading
+offset means the taught view appears shifted to the *right* in the current image, i.e. the
+route lies to the right of the robot's heading and the robot must turn right (clockwise seen
+from above). Angular velocities follow ROS REP 103 (positive = counter-clockwise = left), so
+the controller output has the opposite sign of the heading offset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from gisthoming.errors import ConfigError
+
+FusionRule = Literal["weighted_mean", "weighted_median", "centre"]
+FinishRule = Literal["all", "majority", "any"]
+StorageDtype = Literal["float32", "float16", "q8"]
+GistMode = Literal["fast", "exact"]
+
+
+@dataclass(frozen=True)
+class ImageConfig:
+    """Preprocessing of an input frame into the working image.
+
+    The frame is reduced to grey by the mean of its colour channels (as LMgist does, not luma),
+    scaled by one factor so that it covers ``width x height`` (the thesis: 640x480 -> 600x450),
+    and a band of ``height`` rows is cut out at ``crop_center`` (0 = top, 0.5 = middle,
+    1 = bottom; with the defaults, input rows 106.7-320 of a 640x480 frame). If the scaled frame
+    is wider than ``width`` (aspect > 3:1 by default), the middle ``width`` columns are kept.
+    """
+
+    width: int = 600
+    height: int = 200
+    crop_center: float = 0.5
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first bad value."""
+        _positive("image.width", self.width, minimum=16)
+        _positive("image.height", self.height, minimum=16)
+        if not 0.0 <= self.crop_center <= 1.0:
+            raise ConfigError(f"image.crop_center must be in [0, 1], got {self.crop_center}")
+
+
+@dataclass(frozen=True)
+class GistConfig:
+    """Gabor-gist descriptor of one window.
+
+    ``orientations`` gives the number of orientations for each scale, from the highest to the
+    lowest frequency (LMgist's ``orientationsPerScale``); ``grid`` is (columns, rows) of the
+    averaging cells. The default 6 x 4 grid with (8, 8, 4) orientations gives 20 x 24 = 480
+    floats (Table 4.1).
+
+    ``mode="fast"`` computes each filter's response magnitude from the part of the spectrum
+    where its transfer function exceeds ``support_threshold``, folded onto a grid ``stride``
+    times coarser in each direction (exact samples of the response on every ``stride``-th
+    pixel), and averages the samples over each cell. ``mode="exact"`` computes full-resolution
+    responses as LMgist does (slow; for checks and benchmarks).
+
+    ``prefilter_fc`` is LMgist's ``fc_prefilt`` in cycles per working-image width;
+    ``boundary`` is the symmetric padding in pixels before filtering.
+    """
+
+    orientations: tuple[int, ...] = (8, 8, 4)
+    grid: tuple[int, int] = (6, 4)
+    prefilter_fc: float = 4.0
+    boundary: int = 16
+    mode: GistMode = "fast"
+    stride: int = 4
+    support_threshold: float = 0.01
+
+    @property
+    def n_filters(self) -> int:
+        """Number of Gabor filters in the bank."""
+        return sum(self.orientations)
+
+    @property
+    def n_cells(self) -> int:
+        """Number of averaging cells per filter."""
+        return self.grid[0] * self.grid[1]
+
+    @property
+    def size(self) -> int:
+        """Length of one descriptor."""
+        return self.n_filters * self.n_cells
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first bad value."""
+        if not self.orientations or any(int(o) < 1 for o in self.orientations):
+            raise ConfigError(f"gist.orientations must be positive, got {self.orientations}")
+        if len(self.grid) != 2 or min(self.grid) < 1:
+            raise ConfigError(f"gist.grid must be (columns, rows) >= 1, got {self.grid}")
+        if self.prefilter_fc <= 0:
+            raise ConfigError(f"gist.prefilter_fc must be > 0, got {self.prefilter_fc}")
+        if self.boundary < 0:
+            raise ConfigError(f"gist.boundary must be >= 0, got {self.boundary}")
+        if self.mode not in ("fast", "exact"):
+            raise ConfigError(f"gist.mode must be 'fast' or 'exact', got {self.mode!r}")
+        if self.stride < 1 or self.stride > 16:
+            raise ConfigError(f"gist.stride must be in 1..16, got {self.stride}")
+        if not 0.0 <= self.support_threshold < 1.0:
+            raise ConfigError(
+                f"gist.support_threshold must be in [0, 1), got {self.support_threshold}"
+            )
+
+
+@dataclass(frozen=True)
+class TeachConfig:
+    """Route building (thesis 3.1, Algorithm 1, Fig. 4.4).
+
+    ``window`` is the gist window (width, height) in working-image pixels; ``path_offsets``
+    the horizontal offset of each path's window centre from the image centre (negative = left).
+    A new segment starts when the angle between the current descriptor and the segment's
+    keyframe exceeds ``threshold_rad``. ``n_components`` is k, the number of principal
+    components kept per eigensegment.
+    """
+
+    window: tuple[int, int] = (300, 200)
+    path_offsets: tuple[int, ...] = (-75, 0, 75)
+    threshold_rad: float = 0.1
+    n_components: int = 2
+    storage: StorageDtype = "float16"
+
+    @property
+    def n_paths(self) -> int:
+        """Number of independent paths."""
+        return len(self.path_offsets)
+
+    def validate(self, image: ImageConfig) -> None:
+        """Raise :class:`ConfigError` naming the first bad value."""
+        w, h = self.window
+        if w < 8 or h < 8 or w > image.width or h > image.height:
+            raise ConfigError(
+                f"teach.window {self.window} must fit in the working image "
+                f"{image.width}x{image.height}"
+            )
+        if not self.path_offsets:
+            raise ConfigError("teach.path_offsets must name at least one path")
+        for off in self.path_offsets:
+            left = (image.width - w) // 2 + off
+            if left < 0 or left + w > image.width:
+                raise ConfigError(
+                    f"teach.path_offsets: a window of width {w} at offset {off} leaves the "
+                    f"{image.width}-pixel working image"
+                )
+        if not 0.0 < self.threshold_rad < math.pi / 2:
+            raise ConfigError(f"teach.threshold_rad must be in (0, pi/2), got {self.threshold_rad}")
+        if self.n_components < 0:
+            raise ConfigError(f"teach.n_components must be >= 0, got {self.n_components}")
+        if self.storage not in ("float32", "float16", "q8"):
+            raise ConfigError(
+                f"teach.storage must be float32, float16 or q8, got {self.storage!r}"
+            )
+
+
+@dataclass(frozen=True)
+class RepeatConfig:
+    """Route following (thesis 3.2, Algorithm 2).
+
+    Localization compares the segments ``[i - window_behind, i + window_ahead]`` around each
+    path's current segment i (thesis: [i-1, i+4]). ``max_shift_px`` limits the heading search
+    to that many working-image pixels either side of the taught window position (``None``:
+    as far as the image allows). ``fusion`` combines the paths' headings: ``weighted_mean`` is
+    the thesis's rule (weights = max - min similarity of each search), ``weighted_median`` the
+    weighted median, ``centre`` the middle path alone. A route is finished when the paths
+    (``finish_rule``: all, a majority, any) are within ``finish_segments`` of their last
+    segment. ``refine_heading`` re-runs the heading search against the keyframe of the newly
+    localized segment (False: the thesis's Algorithm 2 order, heading from the segment before
+    localization). ``localize_at`` places each path's window for localization at the fused
+    heading (``"fused"``: the common rotation; forward motion pushes the side windows' own best
+    offsets outwards, towards the keyframe being left, which biases localization backwards) or
+    at the path's own best offset (``"path"``, Algorithm 2).
+    """
+
+    window_behind: int = 1
+    window_ahead: int = 4
+    max_shift_px: int | None = None
+    fusion: FusionRule = "weighted_mean"
+    finish_segments: int = 2
+    finish_rule: FinishRule = "all"
+    refine_heading: bool = True
+    localize_at: Literal["fused", "path"] = "fused"
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first bad value."""
+        if self.window_behind < 0 or self.window_ahead < 0:
+            raise ConfigError("repeat.window_behind and repeat.window_ahead must be >= 0")
+        if self.max_shift_px is not None and self.max_shift_px < 0:
+            raise ConfigError(f"repeat.max_shift_px must be >= 0, got {self.max_shift_px}")
+        if self.fusion not in ("weighted_mean", "weighted_median", "centre"):
+            raise ConfigError(f"repeat.fusion: unknown rule {self.fusion!r}")
+        if self.finish_segments < 0:
+            raise ConfigError(f"repeat.finish_segments must be >= 0, got {self.finish_segments}")
+        if self.finish_rule not in ("all", "majority", "any"):
+            raise ConfigError(f"repeat.finish_rule: unknown rule {self.finish_rule!r}")
+        if self.localize_at not in ("fused", "path"):
+            raise ConfigError(f"repeat.localize_at must be 'fused' or 'path', got {self.localize_at!r}")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """Proportional steering (thesis eq. 3.2): ``omega = -gain * heading_rad``, clipped.
+
+    ``hfov_deg`` is the camera's approximate horizontal field of view, used only to express
+    the pixel heading offset as an angle (``heading_rad = heading_px / width * hfov``), so
+    that ``gain`` has units of 1/s whatever the resolution. No calibration is needed: a wrong
+    value only rescales the gain. ``forward_speed`` in m/s, ``max_angular`` in rad/s.
+    """
+
+    gain: float = 1.0
+    max_angular: float = 0.6
+    forward_speed: float = 0.3
+    hfov_deg: float = 60.0
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first bad value."""
+        if self.gain < 0:
+            raise ConfigError(f"control.gain must be >= 0, got {self.gain}")
+        if self.max_angular <= 0:
+            raise ConfigError(f"control.max_angular must be > 0, got {self.max_angular}")
+        if not 1.0 <= self.hfov_deg <= 360.0:
+            raise ConfigError(f"control.hfov_deg must be in [1, 360], got {self.hfov_deg}")
+
+
+@dataclass(frozen=True)
+class Config:
+    """All of gisthoming's parameters; the defaults are the thesis's (Table 4.1)."""
+
+    image: ImageConfig = field(default_factory=ImageConfig)
+    gist: GistConfig = field(default_factory=GistConfig)
+    teach: TeachConfig = field(default_factory=TeachConfig)
+    repeat: RepeatConfig = field(default_factory=RepeatConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+
+    def validate(self) -> Config:
+        """Check every section; return ``self`` so that calls can be chained."""
+        self.image.validate()
+        self.gist.validate()
+        self.teach.validate(self.image)
+        self.repeat.validate()
+        self.control.validate()
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready nested dictionary (tuples become lists)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Config:
+        """Build a configuration from a (possibly partial) nested dictionary.
+
+        Unknown sections or keys raise :class:`ConfigError` naming them.
+        """
+        sections: dict[str, type[Any]] = {
+            "image": ImageConfig,
+            "gist": GistConfig,
+            "teach": TeachConfig,
+            "repeat": RepeatConfig,
+            "control": ControlConfig,
+        }
+        kwargs: dict[str, Any] = {}
+        for name, values in data.items():
+            if name not in sections:
+                raise ConfigError(f"unknown configuration section {name!r}")
+            if not isinstance(values, dict):
+                raise ConfigError(f"configuration section {name!r} must be a mapping")
+            kwargs[name] = _section_from_dict(sections[name], name, values)
+        return cls(**kwargs).validate()
+
+    def replace(self, **changes: Any) -> Config:
+        """Return a copy with dotted keys changed, e.g. ``replace(**{"teach.threshold_rad": 0.2})``."""
+        data = self.to_dict()
+        for key, value in changes.items():
+            section, _, name = key.partition(".")
+            if section not in data or name not in data[section]:
+                raise ConfigError(f"unknown configuration key {key!r}")
+            data[section][name] = value
+        return Config.from_dict(data)
+
+
+def _section_from_dict(kind: type[Any], section: str, values: dict[str, Any]) -> Any:
+    known = {f.name: f for f in dataclasses.fields(kind)}
+    kwargs: dict[str, Any] = {}
+    for key, value in values.items():
+        if key not in known:
+            raise ConfigError(f"unknown configuration key {section}.{key}")
+        default = known[key].default
+        if isinstance(default, tuple) or isinstance(value, list):
+            value = tuple(value)
+        kwargs[key] = value
+    return kind(**kwargs)
+
+
+def _positive(name: str, value: int, minimum: int = 1) -> None:
+    if int(value) != value or value < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value}")

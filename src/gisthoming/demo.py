@@ -1,0 +1,130 @@
+"""``gisthoming demo``: teach and repeat a rendered corridor, with ground truth.
+
+The robot is driven down the middle of a procedurally textured corridor
+(:mod:`gisthoming.synthetic`) and the route is taught from its camera frames. The repeat run
+drives the same stretch 0.15 m to the side, with its heading swinging +-8 degrees, under dimmer
+light and sensor noise; gisthoming sees only the frames. The demo reports whether each path
+localized in order and finished, and how well the heading follows the true yaw, and writes the
+route file, a per-frame JSON log and a picture.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from gisthoming.errors import GisthomingError
+from gisthoming.repeat import Repeater, RepeatResult
+from gisthoming.routefile import route_size_report, save_route
+from gisthoming.synthetic import CorridorWorld, repeat_run, teach_run
+from gisthoming.teach import Teacher
+
+WIDTH, HEIGHT, HFOV = 640, 480, 60.0
+_COLOURS = ((230, 120, 40), (60, 60, 220), (60, 170, 60))  # BGR: blue, red, green
+
+
+def _panel_curves(result: RepeatResult, size: tuple[int, int]) -> NDArray[np.uint8]:
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    cv2.putText(img, "heading search: similarity vs offset (px)", (8, 18),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    for p, path in enumerate(result.paths):
+        s = path.search
+        if s.similarity.size < 2:
+            continue
+        y0, y1 = 30 + p * (h - 30) // 3, 30 + (p + 1) * (h - 30) // 3 - 8
+        lo, hi = float(s.similarity.min()), float(s.similarity.max())
+        xs = np.linspace(8, w - 8, s.similarity.size)
+        ys = y1 - (s.similarity - lo) / max(hi - lo, 1e-9) * (y1 - y0)
+        pts = np.stack([xs, ys], axis=1).astype(np.int32)
+        cv2.polylines(img, [pts], False, _COLOURS[p % 3], 2, cv2.LINE_AA)
+        best = int(np.argmax(s.similarity))
+        cv2.circle(img, (int(xs[best]), int(ys[best])), 4, (0, 0, 0), -1)
+        cv2.putText(img, f"path {p}: {path.offset_px:+.1f} px, w={path.weight:.3f}",
+                    (12, y0 + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def _panel_bars(result: RepeatResult, segments: tuple[int, ...], w: int) -> NDArray[np.uint8]:
+    img = np.full((90, w, 3), 255, np.uint8)
+    for p, (path, n) in enumerate(zip(result.paths, segments, strict=True)):
+        y = 10 + p * 26
+        cv2.rectangle(img, (8, y), (w - 8, y + 18), (200, 200, 200), -1)
+        cv2.rectangle(img, (8, y), (8 + int((w - 16) * path.progress), y + 18), _COLOURS[p % 3], -1)
+        cv2.putText(img, f"path {p}: segment {path.segment + 1}/{n}", (14, y + 14),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
+
+
+def _panel_heading(est: NDArray[np.float64], truth: NDArray[np.float64], w: int, h: int
+                   ) -> NDArray[np.uint8]:
+    img = np.full((h, w, 3), 255, np.uint8)
+    lim = max(float(np.abs(truth).max()), float(np.abs(est).max()), 1.0)
+    xs = np.linspace(40, w - 8, len(est))
+    for series, colour in ((truth, (150, 150, 150)), (est, (40, 40, 200))):
+        ys = h / 2 - series / lim * (h / 2 - 20)
+        cv2.polylines(img, [np.stack([xs, ys], 1).astype(np.int32)], False, colour, 2, cv2.LINE_AA)
+    cv2.line(img, (40, h // 2), (w - 8, h // 2), (0, 0, 0), 1)
+    cv2.putText(img, "heading offset per frame: estimate (red) vs f*tan(true yaw) (grey)",
+                (8, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0) -> int:
+    """Run the demo, writing into ``out``; return 0 if the repeat finished."""
+    from tqdm import tqdm
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise GisthomingError(f"cannot create output folder {out}: {exc.strerror}") from exc
+    corridor = CorridorWorld(length_m=length_m, seed=0).build()
+    kw = {"width": WIDTH, "height": HEIGHT, "hfov_deg": HFOV, "end_m": length_m - 0.5}
+    taught, again = teach_run(corridor, **kw), repeat_run(corridor, **kw)
+    teacher = Teacher()
+    for frame in tqdm(taught.frames, desc="teach", disable=quiet or None, leave=False):
+        teacher.add(frame)
+    route = teacher.finish({"source": f"synthetic corridor, {length_m:g} m, seed 0"})
+    route_path = out / "corridor.route"
+    n_bytes = save_route(route, route_path)
+    repeater = Repeater(route)
+    results = []
+    with (out / "repeat.jsonl").open("w") as log:
+        for frame in tqdm(again.frames, desc="repeat", disable=quiet or None, leave=False):
+            r = repeater.step(frame)
+            results.append(r)
+            log.write(json.dumps(r.to_dict()) + "\n")
+    f = (WIDTH / 2) / math.tan(math.radians(HFOV / 2))
+    truth = f * np.tan(again.yaw)
+    est = np.array([r.heading_px for r in results])
+    corr = float(np.corrcoef(est, truth)[0, 1])
+    finished = next((r.frame for r in results if r.finished), None)
+    backwards = max(
+        int(max(0, -np.diff([r.paths[p].segment for r in results]).min(initial=0)))
+        for p in range(route.n_paths)
+    )
+    mid = results[len(results) // 2]
+    frame = again.frames[len(results) // 2]
+    top = np.hstack([frame, _panel_curves(mid, (WIDTH, HEIGHT))])
+    bars = _panel_bars(mid, route.segments, 2 * WIDTH)
+    heading = _panel_heading(est, truth, 2 * WIDTH, 200)
+    picture = out / "dashboard.png"
+    cv2.imwrite(str(picture), np.vstack([top, bars, heading]))
+    report = route_size_report(route, n_bytes)
+    print(
+        f"taught {route.n_frames} frames ({length_m - 1:g} m), segments per path "
+        f"{', '.join(map(str, route.segments))}; route {n_bytes} bytes "
+        f"({report['bytes_per_segment'] / 1024:.2f} KB per segment)\n"
+        f"repeated {len(results)} frames 0.15 m to the side, yaw +-8 deg, darker and noisier: "
+        + (f"finished at frame {finished}" if finished is not None else "did NOT finish")
+        + f"; largest step back {backwards} segment(s)\n"
+        f"heading vs true yaw: correlation {corr:.3f}, median |error| "
+        f"{float(np.median(np.abs(est - truth))):.1f} px\n"
+        f"wrote {route_path}, {out / 'repeat.jsonl'}, {picture}"
+    )
+    return 0 if finished is not None else 1

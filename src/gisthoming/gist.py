@@ -1,0 +1,369 @@
+"""Gabor-gist response maps and windowed descriptors (thesis 2.2, eq. 2.2-2.6).
+
+:class:`GistExtractor` turns a working image into :class:`GistMaps`: for every filter and
+every row band of the gist grid, the integral (cumulative sum along x) of the mean response
+magnitude, at every integer pixel edge. The descriptor of a window at any horizontal position
+then costs O(cells x filters) (thesis 3.2.1, footnote 1), and the similarity of *every* window
+position to a keyframe is a handful of vectorised operations (:meth:`GistMaps.similarity_curve`).
+
+Fast responses (``GistConfig.mode = "fast"``). Each Gabor transfer function is band-limited.
+The spectrum of the padded image is multiplied by the transfer function only inside the
+filter's support (``G > support_threshold``), and the product is folded (summed modulo the
+grid size) onto a grid ``stride`` times coarser in each direction. The inverse FFT of that
+small grid gives the response at every ``stride``-th pixel exactly (folding is the frequency-
+domain image of subsampling); its magnitude is unaffected by the phase ramps that the choice
+of frequency origin introduces. Cell means are then means over those samples (each sample
+standing for its ``stride x stride`` block). Cost: one forward FFT, a multiply over each
+filter's support, and small inverse FFTs, instead of one full-size inverse FFT per filter.
+
+``mode = "exact"`` is the straightforward implementation: one full-size complex inverse FFT
+per filter and every pixel averaged. It is the benchmark reference and a check.
+
+The whitening and local contrast normalisation of LMgist's ``prefilt`` use a Gaussian low-pass
+of ``sigma = 0.1874 * width / prefilter_fc`` pixels (LMgist's ``s1 = fc / sqrt(log 2)`` in
+cycles per image width). The fast mode evaluates it on a coarser copy of the image.
+
+Descriptor layout: ``[filter, column, row]`` flattened, the row index fastest (LMgist's order),
+L2-normalised. A blank (constant) image gives an all-zero descriptor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import scipy.fft
+from numpy.typing import NDArray
+
+from gisthoming.config import GistConfig, ImageConfig
+from gisthoming.gabor import gabor_bank
+
+FloatArray = NDArray[np.float32]
+IntArray = NDArray[np.int64]
+
+_EPS = 1e-12
+
+
+def lowpass_sigma(width: int, fc: float) -> float:
+    """Spatial sigma (px) of LMgist's prefilter Gaussian for ``fc`` cycles per ``width``."""
+    return width * math.sqrt(math.log(2.0)) / (math.sqrt(2.0) * math.pi * fc)
+
+
+def _lowpass_exact(x: FloatArray, sigma: float) -> FloatArray:
+    out = cv2.GaussianBlur(x, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT)
+    return np.asarray(out, dtype=np.float32)
+
+
+def _lowpass_fast(x: FloatArray, sigma: float) -> FloatArray:
+    """Gaussian low-pass evaluated on a copy ``q`` times smaller (q a power of two)."""
+    q = 1
+    while sigma / (2 * q) >= 2.0 and min(x.shape) // (2 * q) >= 8:
+        q *= 2
+    if q == 1:
+        return _lowpass_exact(x, sigma)
+    h, w = x.shape
+    small = cv2.resize(x, (max(1, w // q), max(1, h // q)), interpolation=cv2.INTER_AREA)
+    s = math.sqrt(max(sigma**2 / q**2 - 0.25, 0.25))
+    small = cv2.GaussianBlur(small, (0, 0), sigmaX=s, sigmaY=s, borderType=cv2.BORDER_REFLECT)
+    return np.asarray(cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR), np.float32)
+
+
+def prefilter(x: FloatArray, fc: float, *, fast: bool) -> FloatArray | None:
+    """LMgist-style normalisation: [0, 255] rescale, log, whitening, local contrast.
+
+    Parameters
+    ----------
+    x : ndarray of float32, shape (H, W)
+    fc : float
+        Cut-off in cycles per image width.
+    fast : bool
+        Evaluate the Gaussian low-passes at reduced resolution.
+
+    Returns
+    -------
+    ndarray of float32, shape (H, W), or None if the image is constant (blank).
+    """
+    lo, hi = float(x.min()), float(x.max())
+    if not hi - lo > 1e-6 * max(1.0, abs(hi)):
+        return None
+    img = np.log1p((x - np.float32(lo)) * np.float32(255.0 / (hi - lo)))
+    sigma = lowpass_sigma(x.shape[1], fc)
+    lowpass = _lowpass_fast if fast else _lowpass_exact
+    white = img - lowpass(img, sigma)
+    local = np.sqrt(np.abs(lowpass(white * white, sigma)))
+    return np.asarray(white / (np.float32(0.2) + local), dtype=np.float32)
+
+
+def _fast_length(n: int, stride: int) -> int:
+    """Smallest even multiple of ``stride`` >= n whose quotient is a fast FFT length."""
+    m = int(scipy.fft.next_fast_len(-(-n // stride), real=False))
+    while (m * stride) % 2:
+        m = int(scipy.fft.next_fast_len(m + 1, real=False))
+    return m * stride
+
+
+def _coverage(edges: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
+              ) -> NDArray[np.float64]:
+    """Overlap length of sample intervals ``[edges[m], edges[m+1])`` with ``[lo[j], hi[j])``.
+
+    Returns shape (len(lo), len(edges) - 1).
+    """
+    a = np.maximum(edges[None, :-1], lo[:, None])
+    b = np.minimum(edges[None, 1:], hi[:, None])
+    return np.clip(b - a, 0.0, None)
+
+
+@dataclass(frozen=True)
+class _Band:
+    """The part of the spectrum one filter needs: a block of the centred spectrum.
+
+    ``pieces`` lists, for each tile of the sample grid that the block overlaps, the block
+    rows/columns that fold onto the grid's ``[0:h, 0:w]``.
+    """
+
+    rows: slice
+    cols: slice
+    weights: FloatArray  # (n_rows, n_cols) transfer function on the block
+    pieces: tuple[tuple[slice, slice, int, int], ...]
+
+
+class GistExtractor:
+    """Computes :class:`GistMaps` of working images for one configuration.
+
+    Parameters
+    ----------
+    image : ImageConfig
+        Size of the working image.
+    gist : GistConfig
+        Filter bank, grid and speed settings.
+    window_height : int
+        Height of the gist windows (px); they are centred vertically in the working image.
+
+    Notes
+    -----
+    Everything that depends only on the configuration (padding, filter supports, folding and
+    averaging matrices) is computed once here.
+    """
+
+    def __init__(self, image: ImageConfig, gist: GistConfig, window_height: int) -> None:
+        gist.validate()
+        self.image = image
+        self.gist = gist
+        self.width = image.width
+        self.height = image.height
+        self.fast = gist.mode == "fast"
+        s = gist.stride if self.fast else 1
+        self.stride = s
+        self.pad = -(-gist.boundary // s) * s
+        self.padded = (
+            _fast_length(self.height + 2 * self.pad, s),
+            _fast_length(self.width + 2 * self.pad, s),
+        )
+        self.grid = (self.padded[0] // s, self.padded[1] // s)
+        yy, xx = np.indices(self.padded)
+        self._checker = np.where((yy + xx) % 2 == 0, 1.0, -1.0).astype(np.float32)
+        bank = gabor_bank(gist.orientations, self.padded)
+        if self.fast:
+            self._bands = [self._band(np.fft.fftshift(g)) for g in bank]
+            self._bank = None
+        else:
+            self._bands = []
+            self._bank = bank
+        # Row bands of the window, as weights over sample rows (each sample row stands for
+        # ``s`` pixel rows centred on it).
+        n_cols, n_rows = gist.grid
+        top = (self.height - window_height) / 2.0
+        ys = np.arange(self.grid[0]) * s - self.pad + 0.5
+        edges = np.concatenate([ys - s / 2.0, [ys[-1] + s / 2.0]])
+        band_lo = top + np.arange(n_rows) * window_height / n_rows
+        band_hi = band_lo + window_height / n_rows
+        self._row_weights = (
+            _coverage(edges, band_lo, band_hi) / (window_height / n_rows)
+        ).astype(np.float32)  # (R, grid_rows)
+        # Integral along x at every integer pixel edge 0..W, from the sample columns.
+        xs = np.arange(self.grid[1]) * s - self.pad + 0.5
+        xedges = np.concatenate([xs - s / 2.0, [xs[-1] + s / 2.0]])
+        px = np.arange(self.width + 1, dtype=np.float64)
+        self._col_integral = _coverage(xedges, np.zeros_like(px), px).T.astype(np.float32)
+        self.sigma = lowpass_sigma(self.width, gist.prefilter_fc)
+
+    def _band(self, g_shifted: NDArray[np.float32]) -> _Band:
+        gh, gw = self.grid
+        support = g_shifted > self.gist.support_threshold
+        rows = np.flatnonzero(support.any(axis=1))
+        cols = np.flatnonzero(support.any(axis=0))
+        if rows.size == 0:  # a filter entirely below threshold: keep its peak bin
+            r, c = np.unravel_index(int(np.argmax(g_shifted)), g_shifted.shape)
+            rows, cols = np.array([r]), np.array([c])
+        r0, r1 = int(rows[0]), int(rows[-1]) + 1
+        c0, c1 = int(cols[0]), int(cols[-1]) + 1
+        block = g_shifted[r0:r1, c0:c1].copy()
+        block[block <= self.gist.support_threshold] = 0.0
+        pieces = []
+        for i in range(0, r1 - r0, gh):
+            for j in range(0, c1 - c0, gw):
+                h, w = min(gh, r1 - r0 - i), min(gw, c1 - c0 - j)
+                pieces.append((slice(i, i + h), slice(j, j + w), h, w))
+        return _Band(slice(r0, r1), slice(c0, c1), block.astype(np.float32), tuple(pieces))
+
+    def responses(self, working: FloatArray) -> FloatArray | None:
+        """Response magnitudes on the sample grid.
+
+        Parameters
+        ----------
+        working : ndarray of float32, shape (H, W)
+
+        Returns
+        -------
+        ndarray of float32, shape (n_filters, grid_rows, grid_cols), or None if blank.
+            Sample ``[k, m, n]`` is the magnitude at padded pixel ``(stride*m, stride*n)``.
+        """
+        if working.shape != (self.height, self.width):
+            raise ValueError(
+                f"working image has shape {working.shape}, expected {(self.height, self.width)}"
+            )
+        pre = prefilter(working, self.gist.prefilter_fc, fast=self.fast)
+        if pre is None:
+            return None
+        hp, wp = self.padded
+        b = self.pad
+        padded = cv2.copyMakeBorder(
+            pre, b, hp - self.height - b, b, wp - self.width - b, cv2.BORDER_REFLECT
+        )
+        if self._bank is not None:
+            spectrum = scipy.fft.fft2(padded, workers=1).astype(np.complex64)
+            z = scipy.fft.ifft2(spectrum[None] * self._bank, axes=(-2, -1), workers=1)
+            return np.abs(z).astype(np.float32)
+        # Modulating by (-1)^(x+y) centres the spectrum (an fftshift without the copy).
+        spectrum = scipy.fft.fft2(padded * self._checker, workers=1)
+        gh, gw = self.grid
+        folded = np.zeros((len(self._bands), gh, gw), dtype=np.complex64)
+        for k, band in enumerate(self._bands):
+            prod = spectrum[band.rows, band.cols] * band.weights
+            out = folded[k]
+            for rs, cs, h, w in band.pieces:
+                out[:h, :w] += prod[rs, cs]
+        z = scipy.fft.ifft2(folded, axes=(-2, -1), workers=1, overwrite_x=True)
+        mag = np.abs(z)
+        mag *= np.float32(1.0 / self.stride**2)
+        return mag
+
+    def maps(self, working: FloatArray) -> GistMaps:
+        """Gist maps of a working image (shape (H, W), float32)."""
+        mag = self.responses(working)
+        n_cols, n_rows = self.gist.grid
+        if mag is None:
+            integral = np.zeros((self.gist.n_filters, n_rows, self.width + 1), np.float32)
+            return GistMaps(integral, self.gist.grid, blank=True)
+        rows = np.matmul(self._row_weights, mag)  # (F, R, grid_cols)
+        f, r, n = rows.shape
+        integral = (rows.reshape(f * r, n) @ self._col_integral).reshape(f, r, -1)  # (F, R, W+1)
+        return GistMaps(np.ascontiguousarray(integral), self.gist.grid, blank=False)
+
+
+@dataclass(frozen=True)
+class GistMaps:
+    """Integral images of one working image's gist responses.
+
+    Attributes
+    ----------
+    integral : ndarray of float32, shape (n_filters, grid_rows, width + 1)
+        ``integral[k, r, x]`` = sum over columns ``[0, x)`` of filter k's mean magnitude in row
+        band r of the window.
+    grid : (columns, rows)
+    blank : bool
+        True for a constant image (every descriptor is zero).
+    """
+
+    integral: FloatArray
+    grid: tuple[int, int]
+    blank: bool
+    _cache: dict[int, tuple[FloatArray, FloatArray]] = field(
+        default_factory=dict, repr=False, compare=False
+    )
+
+    def _cell_means(self, w: int) -> tuple[FloatArray, FloatArray]:
+        """Means of cells of width ``w`` at every left edge, and their squared norms.
+
+        Returns arrays of shape (F * R, W + 1 - w) and (W + 1 - w,).
+        """
+        if w not in self._cache:
+            flat = self.integral.reshape(-1, self.integral.shape[2])
+            means = (flat[:, w:] - flat[:, :-w]) * np.float32(1.0 / w)
+            self._cache[w] = (means, np.einsum("ij,ij->j", means, means))
+        return self._cache[w]
+
+    @property
+    def width(self) -> int:
+        """Width of the working image (px)."""
+        return int(self.integral.shape[2] - 1)
+
+    def cell_edges(self, left: int, window_width: int) -> IntArray:
+        """Integer column edges of the grid cells of a window whose left edge is ``left``."""
+        n = self.grid[0]
+        return left + np.round(np.arange(n + 1) * window_width / n).astype(np.int64)
+
+    def descriptor(self, left: int, window_width: int) -> FloatArray:
+        """L2-normalised descriptor of one window.
+
+        Parameters
+        ----------
+        left : int
+            Left edge of the window in working-image pixels (0 <= left <= W - window_width).
+        window_width : int
+
+        Returns
+        -------
+        ndarray of float32, shape (n_filters * columns * rows,)
+        """
+        edges = self.cell_edges(left, window_width)
+        if edges[0] < 0 or edges[-1] > self.width:
+            raise ValueError(f"window [{edges[0]}, {edges[-1]}) leaves the working image")
+        vals = self.integral[:, :, edges]  # (F, R, C + 1)
+        cells = np.diff(vals, axis=2) / np.diff(edges).astype(np.float32)
+        d = np.ascontiguousarray(cells.transpose(0, 2, 1)).reshape(-1)
+        return _normalise(d)
+
+    def similarity_curve(
+        self, keyframe: FloatArray, lefts: IntArray, window_width: int
+    ) -> FloatArray:
+        """Cosine similarity of a keyframe to the window at each left edge.
+
+        Parameters
+        ----------
+        keyframe : ndarray, shape (D,)
+            L2-normalised descriptor.
+        lefts : ndarray of int, shape (n,)
+            Left edges of the windows to compare (contiguous or not).
+        window_width : int
+
+        Returns
+        -------
+        ndarray of float32, shape (n,)
+            0 for a blank image.
+        """
+        if self.blank:
+            return np.zeros(len(lefts), dtype=np.float32)
+        n_cols, n_rows = self.grid
+        rel = self.cell_edges(0, window_width)
+        widths = np.diff(rel)
+        f = self.integral.shape[0]
+        key = keyframe.reshape(f, n_cols, n_rows)
+        num = np.zeros(len(lefts), dtype=np.float64)
+        den = np.zeros(len(lefts), dtype=np.float64)
+        for c in range(n_cols):
+            means, energy = self._cell_means(int(widths[c]))
+            idx = lefts + rel[c]
+            num += (key[:, c, :].reshape(-1) @ means)[idx]
+            den += energy[idx]
+        sim = num / np.sqrt(np.maximum(den, _EPS))
+        return sim.astype(np.float32)
+
+
+def _normalise(d: FloatArray) -> FloatArray:
+    n = float(np.linalg.norm(d))
+    if not n > _EPS:
+        return np.zeros_like(d, dtype=np.float32)
+    return (d / np.float32(n)).astype(np.float32)

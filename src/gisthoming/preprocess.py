@@ -1,0 +1,123 @@
+"""From an input frame to the working image (thesis 4.3: 600x200 from 640x480).
+
+Procedure (:class:`~gisthoming.config.ImageConfig`): the frame is scaled by one factor so that
+it covers ``width x height`` (for 640x480 -> 600x200 the factor is 0.9375, the frame becomes
+600x450), then a band of ``height`` rows is cut at ``crop_center`` (default: the middle, input
+rows 106.7-320), and the middle ``width`` columns if the scaled frame is wider. Only the input
+band that survives the crop is resized. Colour is reduced to grey by the channel mean, as
+LMgist does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from gisthoming.config import ImageConfig
+from gisthoming.errors import FrameError
+
+FloatArray = NDArray[np.float32]
+
+_MEAN3 = np.full((1, 3), 1.0 / 3.0, dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class Crop:
+    """Where the working image lies in the input frame.
+
+    ``scale`` is working pixels per input pixel; ``x0``/``y0`` the input coordinates of the
+    working image's top-left corner. An offset of ``d`` working pixels is ``d / scale`` input
+    pixels.
+    """
+
+    scale: float
+    x0: float
+    y0: float
+    input_size: tuple[int, int]
+
+
+def check_frame(image: object) -> NDArray[np.generic]:
+    """Validate a frame: a non-empty (H, W) or (H, W, 1|3|4) numeric array.
+
+    Raises
+    ------
+    FrameError
+        Naming what is wrong with the array.
+    """
+    if not isinstance(image, np.ndarray):
+        raise FrameError(f"a frame must be a numpy array, got {type(image).__name__}")
+    if image.ndim == 3 and image.shape[2] in (1, 3, 4):
+        pass
+    elif image.ndim != 2:
+        raise FrameError(f"a frame must have shape (H, W) or (H, W, 3), got {image.shape}")
+    if image.shape[0] < 2 or image.shape[1] < 2:
+        raise FrameError(f"frame of shape {image.shape} is too small")
+    if not (np.issubdtype(image.dtype, np.integer) or np.issubdtype(image.dtype, np.floating)):
+        raise FrameError(f"frame dtype {image.dtype} is not numeric")
+    return image
+
+
+def crop_for(input_size: tuple[int, int], cfg: ImageConfig) -> Crop:
+    """The :class:`Crop` that maps a frame of ``input_size`` (width, height) to ``cfg``."""
+    w, h = input_size
+    scale = max(cfg.width / w, cfg.height / h)
+    x0 = (w * scale - cfg.width) / 2.0 / scale
+    y0 = (h * scale - cfg.height) * cfg.crop_center / scale
+    return Crop(scale=scale, x0=x0, y0=y0, input_size=input_size)
+
+
+def working_image(image: NDArray[np.generic], cfg: ImageConfig) -> tuple[FloatArray, Crop]:
+    """Grey working image of a frame.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, C), any numeric dtype
+    cfg : ImageConfig
+
+    Returns
+    -------
+    working : ndarray of float32, shape (cfg.height, cfg.width)
+        Grey values in the frame's own units (0-255 for uint8).
+    crop : Crop
+        How working-image pixels map back to the frame.
+    """
+    frame = check_frame(image)
+    h, w = frame.shape[:2]
+    crop = crop_for((w, h), cfg)
+    # Input pixel band that maps onto the working image (one pixel margin for interpolation).
+    r0 = max(0, int(np.floor(crop.y0)) - 1)
+    r1 = min(h, int(np.ceil(crop.y0 + cfg.height / crop.scale)) + 1)
+    c0 = max(0, int(np.floor(crop.x0)) - 1)
+    c1 = min(w, int(np.ceil(crop.x0 + cfg.width / crop.scale)) + 1)
+    band = frame[r0:r1, c0:c1]
+    if band.dtype != np.uint8 and band.dtype != np.float32:
+        band = band.astype(np.float32)
+    if band.ndim == 3:
+        if band.shape[2] == 1:
+            band = band[:, :, 0]
+        else:
+            band = cv2.transform(np.ascontiguousarray(band[:, :, :3]), _MEAN3)
+    band = np.ascontiguousarray(band, dtype=np.float32)
+    # Affine map: working (u, v) <- input ((u / s) + x0 - c0, (v / s) + y0 - r0).
+    s = crop.scale
+    m = np.array([[s, 0.0, -(crop.x0 - c0) * s], [0.0, s, -(crop.y0 - r0) * s]])
+    interp = cv2.INTER_AREA if s < 0.7 else cv2.INTER_LINEAR
+    if interp == cv2.INTER_AREA:
+        # INTER_AREA is only available through resize; resize the band then shift.
+        full = cv2.resize(band, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+        top = int(round((crop.y0 - r0) * s))
+        left = int(round((crop.x0 - c0) * s))
+        out = full[top : top + cfg.height, left : left + cfg.width]
+        if out.shape != (cfg.height, cfg.width):
+            out = cv2.resize(out, (cfg.width, cfg.height), interpolation=cv2.INTER_LINEAR)
+    else:
+        out = cv2.warpAffine(
+            band, m, (cfg.width, cfg.height), flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+    if not np.isfinite(out).all():
+        out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+    return np.ascontiguousarray(out, dtype=np.float32), crop

@@ -1,0 +1,321 @@
+"""Repeating a taught route, one frame at a time (thesis 3.2, Algorithm 2).
+
+For each frame and each path: the window search against the current segment's keyframe gives
+the path's heading offset and weight (max - min similarity); the descriptor of the best window
+is then compared with the eigensegments of segments ``[i-1, i+4]``, and the best one becomes the
+path's current segment. The paths' headings are fused (thesis: weighted mean) and turned into a
+velocity command by the P controller.
+
+Departures from Algorithm 2 as printed: the heading search takes the *arg max of similarity*
+(the algorithm writes ``arg max (1 - v . k)``, a distance); the segment index starts at 0; the
+route is finished when the paths are within ``finish_segments`` of their last segment (the
+text's rule, thesis 4.3.1), not when the index passes the end.
+
+Improvement (``RepeatConfig.refine_heading``, on by default): when localization moves a path
+to another segment, the heading search is run again against the new segment's keyframe, so
+the heading never lags a segment behind. ``refine_heading=False`` is Algorithm 2's order.
+
+Confidence: for each path, the weight of its search divided by the weight the same keyframe
+gave on its own taught frame (``PathModel.contrast``), clipped to [0, 1]; fused as the mean over
+paths. 1 means "the match is as decisive as when taught", 0 "no information" (e.g. a black
+frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gisthoming.config import Config, ControlConfig, RepeatConfig
+from gisthoming.control import Command, heading_angle, steer
+from gisthoming.gist import GistExtractor, GistMaps
+from gisthoming.heading import HeadingSearch, Window, path_windows, search_heading
+from gisthoming.localize import Localization, localize
+from gisthoming.preprocess import Crop, working_image
+from gisthoming.route import PathModel, Route
+
+FloatArray = NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class PathResult:
+    """One path's answer for one frame.
+
+    Attributes
+    ----------
+    segment : int
+        The path's segment after this frame's localization.
+    heading_segment : int
+        The segment whose keyframe gave the heading: the newly localized one when
+        ``RepeatConfig.refine_heading`` is on, else the one before localization (Algorithm 2).
+    offset_px : float
+        Best horizontal offset in *input-image* pixels (positive: taught view is to the right).
+    search : HeadingSearch
+        Similarity curve over offsets (working-image pixels), weight, peak.
+    localization : Localization
+        Reconstruction similarity of the compared segments.
+    confidence : float
+        In [0, 1].
+    progress : float
+        0 at the first segment, 1 at the last.
+    """
+
+    segment: int
+    heading_segment: int
+    offset_px: float
+    search: HeadingSearch
+    localization: Localization
+    confidence: float
+    progress: float
+
+    @property
+    def weight(self) -> float:
+        """The thesis's fusion weight: max - min similarity of the search."""
+        return self.search.weight
+
+
+@dataclass(frozen=True)
+class RepeatResult:
+    """The answer for one frame.
+
+    Attributes
+    ----------
+    frame : int
+        0-based count of frames given to :meth:`Repeater.step`.
+    paths : tuple of PathResult
+    heading_px : float
+        Fused heading offset in input-image pixels (positive: turn right).
+    heading_rad : float
+        The same as an angle (see :func:`~gisthoming.control.heading_angle`).
+    progress : float
+        Mean of the paths' progress, 0..1.
+    segment : int
+        The median of the paths' segments (rounded down).
+    confidence : float
+        In [0, 1].
+    finished : bool
+        The paths are within ``finish_segments`` of their last segment (latched).
+    blank : bool
+        The frame was constant (e.g. black); the state did not change.
+    command : Command
+        Velocity command (zero when finished).
+    """
+
+    frame: int
+    paths: tuple[PathResult, ...]
+    heading_px: float
+    heading_rad: float
+    progress: float
+    segment: int
+    confidence: float
+    finished: bool
+    blank: bool
+    command: Command
+
+    def to_dict(self, *, curves: bool = False) -> dict[str, Any]:
+        """JSON-ready summary (``curves=True`` adds each path's similarity curve)."""
+        out: dict[str, Any] = {
+            "frame": self.frame,
+            "segment": self.segment,
+            "progress": round(self.progress, 6),
+            "heading_px": round(self.heading_px, 3),
+            "heading_rad": round(self.heading_rad, 6),
+            "linear_velocity": round(self.command.linear, 6),
+            "angular_velocity": round(self.command.angular, 6),
+            "confidence": round(self.confidence, 6),
+            "finished": self.finished,
+            "blank": self.blank,
+            "paths": [],
+        }
+        for p in self.paths:
+            item: dict[str, Any] = {
+                "segment": p.segment,
+                "offset_px": round(p.offset_px, 3),
+                "weight": round(p.weight, 6),
+                "peak": round(p.search.peak, 6),
+                "at_edge": p.search.at_edge,
+                "confidence": round(p.confidence, 6),
+                "progress": round(p.progress, 6),
+            }
+            if curves:
+                item["offsets_px"] = p.search.offsets.tolist()
+                item["similarity"] = [round(float(s), 6) for s in p.search.similarity]
+            out["paths"].append(item)
+        return out
+
+
+def fuse_headings(
+    offsets: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    at_edge: NDArray[np.bool_],
+    rule: str,
+) -> float:
+    """Combine the paths' heading offsets.
+
+    Parameters
+    ----------
+    offsets, weights : ndarray, shape (P,)
+    at_edge : ndarray of bool, shape (P,)
+        Paths whose best window lies at the end of their search range.
+    rule : {"weighted_mean", "weighted_median", "centre"}
+        ``weighted_mean`` is the thesis's rule. ``weighted_median`` ignores paths whose peak is at
+        the edge of their search range (unless all are) and takes the weighted median, so one
+        path that cannot reach the true offset does not drag the others. ``centre`` uses the
+        middle path alone.
+    """
+    if rule == "centre":
+        return float(offsets[len(offsets) // 2])
+    w = np.maximum(weights, 0.0)
+    if rule == "weighted_median":
+        keep = ~at_edge if (~at_edge).any() else np.ones_like(at_edge)
+        o, w = offsets[keep], w[keep]
+        if w.sum() <= 0:
+            return float(np.median(o))
+        order = np.argsort(o)
+        cum = np.cumsum(w[order])
+        return float(o[order][np.searchsorted(cum, 0.5 * cum[-1])])
+    if w.sum() <= 0:
+        return 0.0
+    return float(np.sum(w * offsets) / np.sum(w))
+
+
+class Repeater:
+    """Follows a taught route: call :meth:`step` with each new frame.
+
+    Parameters
+    ----------
+    route : Route
+    repeat, control : optional
+        Override the route's stored repeat / control settings.
+    start_segment : int
+        Segment every path starts in (default 0, the start of the route).
+    """
+
+    def __init__(
+        self,
+        route: Route,
+        *,
+        repeat: RepeatConfig | None = None,
+        control: ControlConfig | None = None,
+        start_segment: int = 0,
+    ) -> None:
+        cfg = route.config
+        self.config: Config = Config(
+            image=cfg.image,
+            gist=cfg.gist,
+            teach=cfg.teach,
+            repeat=repeat or cfg.repeat,
+            control=control or cfg.control,
+        ).validate()
+        self.route = route
+        t = cfg.teach
+        self.extractor = GistExtractor(cfg.image, cfg.gist, t.window[1])
+        self.windows: tuple[Window, ...] = path_windows(
+            cfg.image.width, t.window[0], t.path_offsets, self.config.repeat.max_shift_px
+        )
+        self.reset(start_segment)
+
+    def reset(self, segment: int = 0) -> None:
+        """Start again from ``segment`` on every path."""
+        self.segments = [min(max(0, segment), p.n_segments - 1) for p in self.route.paths]
+        self.finished = False
+        self.frame = 0
+
+    def step(self, image: NDArray[np.generic]) -> RepeatResult:
+        """Process one frame (shape (H, W) or (H, W, 3)).
+
+        Raises
+        ------
+        FrameError
+            If the array is not an image.
+        """
+        working, crop = working_image(image, self.config.image)
+        maps = self.extractor.maps(working)
+        return self.step_maps(maps, crop, image_width=int(image.shape[1]))
+
+    def step_maps(self, maps: GistMaps, crop: Crop, image_width: int) -> RepeatResult:
+        """Like :meth:`step`, from precomputed gist maps of the frame."""
+        rcfg = self.config.repeat
+        paths, windows = self.route.paths, self.windows
+        before = list(self.segments)
+        # 1. Heading search of every path against its current keyframe.
+        searches = [
+            search_heading(maps, path.keyframes[i], w)
+            for path, w, i in zip(paths, windows, before, strict=True)
+        ]
+        fused = self._fuse(searches)
+        # 2. Localization of every path with its window at the fused heading (or, as in
+        #    Algorithm 2, at the path's own best offset).
+        locs: list[Localization] = []
+        if maps.blank:
+            locs = [Localization(i, i, np.zeros(1)) for i in before]
+        else:
+            descriptors = []
+            for p, w in enumerate(windows):
+                shift = fused if rcfg.localize_at == "fused" else searches[p].offset
+                left = int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1]))
+                descriptors.append(maps.descriptor(left, w.width))
+            locs = [
+                localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
+                for d, path, i in zip(descriptors, paths, before, strict=True)
+            ]
+            self.segments = [loc.segment for loc in locs]
+            # 3. Heading against the keyframe of the segment each path is now in.
+            if rcfg.refine_heading:
+                for p, (path, w) in enumerate(zip(paths, windows, strict=True)):
+                    if self.segments[p] != before[p]:
+                        searches[p] = search_heading(maps, path.keyframes[self.segments[p]], w)
+        heading_segments = self.segments if rcfg.refine_heading else before
+        fused = self._fuse(searches) if rcfg.refine_heading else fused
+        heading_px = 0.0 if maps.blank else fused / crop.scale
+        heading_rad = heading_angle(heading_px, image_width, self.config.control)
+        results = []
+        for path, search, loc, hs in zip(paths, searches, locs, heading_segments, strict=True):
+            taught = float(path.contrast[hs])
+            conf = 0.0 if taught <= 0 else min(1.0, max(0.0, search.weight / taught))
+            results.append(
+                PathResult(
+                    segment=loc.segment,
+                    heading_segment=hs,
+                    offset_px=search.offset / crop.scale,
+                    search=search,
+                    localization=loc,
+                    confidence=conf,
+                    progress=path.progress(loc.segment),
+                )
+            )
+        if not self.finished:
+            near_end = [
+                r.segment >= path.n_segments - 1 - rcfg.finish_segments
+                for r, path in zip(results, paths, strict=True)
+            ]
+            need = {"all": len(near_end), "majority": len(near_end) // 2 + 1, "any": 1}
+            self.finished = sum(near_end) >= need[rcfg.finish_rule]
+        command = steer(heading_rad, self.config.control, stop=self.finished)
+        segs = sorted(r.segment for r in results)
+        result = RepeatResult(
+            frame=self.frame,
+            paths=tuple(results),
+            heading_px=heading_px,
+            heading_rad=heading_rad,
+            progress=float(np.mean([r.progress for r in results])),
+            segment=segs[(len(segs) - 1) // 2],
+            confidence=0.0 if maps.blank else float(np.mean([r.confidence for r in results])),
+            finished=self.finished,
+            blank=maps.blank,
+            command=command,
+        )
+        self.frame += 1
+        return result
+
+    def _fuse(self, searches: list[HeadingSearch]) -> float:
+        """Fused heading offset in working-image pixels."""
+        return fuse_headings(
+            np.array([s.offset for s in searches]),
+            np.array([s.weight for s in searches]),
+            np.array([s.at_edge for s in searches]),
+            self.config.repeat.fusion,
+        )

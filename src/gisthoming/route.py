@@ -1,0 +1,201 @@
+"""The route model: paths of segments, each a keyframe plus an eigensegment (thesis 3.1).
+
+A :class:`Route` holds one :class:`PathModel` per gist window (thesis Fig. 4.4). Each path's
+segments are stored as stacked arrays so that localization can score several segments with one
+vectorised call. Descriptors (keyframes, means) are L2-normalised; eigenvectors are orthonormal
+rows (zero rows where a segment had too few frames to give k components, with eigenvalue 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gisthoming.config import Config
+from gisthoming.errors import RouteError
+
+FloatArray = NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One segment of one path: its keyframe and its eigensegment.
+
+    Attributes
+    ----------
+    keyframe : ndarray, shape (D,)
+        Gist descriptor of the segment's first frame (the view steered towards).
+    mean : ndarray, shape (D,)
+        Mean descriptor of the segment's frames.
+    components : ndarray, shape (k, D)
+        Top-k principal directions (orthonormal rows, zero rows when unavailable).
+    eigenvalues : ndarray, shape (k,)
+        Variance along each component (0 for zero rows).
+    frame_count : int
+        Number of taught frames in the segment.
+    start_frame : int
+        Index of the segment's keyframe in the taught frame stream.
+    """
+
+    keyframe: FloatArray
+    mean: FloatArray
+    components: FloatArray
+    eigenvalues: FloatArray
+    frame_count: int
+    start_frame: int
+
+
+@dataclass(frozen=True)
+class PathModel:
+    """The segments of one path (one gist window), as stacked arrays.
+
+    Attributes
+    ----------
+    offset_px : int
+        Horizontal offset of the window centre from the working-image centre (px).
+    keyframes, means : ndarray, shape (S, D)
+    components : ndarray, shape (S, k, D)
+    eigenvalues : ndarray, shape (S, k)
+    frame_counts, start_frames : ndarray of int64, shape (S,)
+    contrast : ndarray, shape (S,)
+        Max - min similarity of the keyframe's heading search on its own taught frame: how
+        peaked a perfect match looks, used to scale confidence at repeat time.
+    """
+
+    offset_px: int
+    keyframes: FloatArray
+    means: FloatArray
+    components: FloatArray
+    eigenvalues: FloatArray
+    frame_counts: NDArray[np.int64]
+    start_frames: NDArray[np.int64]
+    contrast: FloatArray
+
+    def __post_init__(self) -> None:
+        s, d = self.keyframes.shape
+        k = self.components.shape[1] if self.components.ndim == 3 else -1
+        expected: dict[str, tuple[int, ...]] = {
+            "means": (s, d),
+            "components": (s, k, d),
+            "eigenvalues": (s, k),
+            "frame_counts": (s,),
+            "start_frames": (s,),
+            "contrast": (s,),
+        }
+        if s < 1:
+            raise RouteError("a path needs at least one segment")
+        for name, shape in expected.items():
+            if getattr(self, name).shape != shape:
+                raise RouteError(
+                    f"path array {name} has shape {getattr(self, name).shape}, expected {shape}"
+                )
+
+    @property
+    def n_segments(self) -> int:
+        """Number of segments S."""
+        return int(self.keyframes.shape[0])
+
+    def segment(self, i: int) -> Segment:
+        """Segment ``i`` as a :class:`Segment`."""
+        return Segment(
+            keyframe=self.keyframes[i],
+            mean=self.means[i],
+            components=self.components[i],
+            eigenvalues=self.eigenvalues[i],
+            frame_count=int(self.frame_counts[i]),
+            start_frame=int(self.start_frames[i]),
+        )
+
+    def progress(self, i: int) -> float:
+        """Fraction of the route done when in segment ``i``: 0 at the first, 1 at the last."""
+        last = int(self.start_frames[-1])
+        return 1.0 if last == 0 else float(self.start_frames[i]) / last
+
+
+@dataclass(frozen=True)
+class TaughtMotion:
+    """What the frame source knew of the taught motion, one entry per taught frame.
+
+    Attributes
+    ----------
+    timestamps : ndarray, shape (N,)
+        Seconds (NaN where unknown).
+    forward_speed : ndarray, shape (N,)
+        m/s (NaN where unknown).
+    turn_rate : ndarray, shape (N,)
+        rad/s, positive = left (NaN where unknown).
+    """
+
+    timestamps: NDArray[np.float64]
+    forward_speed: NDArray[np.float64]
+    turn_rate: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        n = self.timestamps.shape
+        if self.forward_speed.shape != n or self.turn_rate.shape != n or len(n) != 1:
+            raise RouteError("taught motion arrays must be 1-D and of equal length")
+
+    @property
+    def known(self) -> bool:
+        """Whether any timestamp, speed or turn rate is known."""
+        return bool(
+            np.isfinite(self.timestamps).any()
+            or np.isfinite(self.forward_speed).any()
+            or np.isfinite(self.turn_rate).any()
+        )
+
+
+@dataclass(frozen=True)
+class Route:
+    """A taught route: the configuration it was taught with and one model per path.
+
+    Attributes
+    ----------
+    config : Config
+        The full configuration (image, gist, teach used to build the route; repeat and
+        control are defaults that a repeat may override).
+    paths : tuple of PathModel
+        One per gist window, in the order of ``config.teach.path_offsets``.
+    n_frames : int
+        Number of frames the route was taught from (blank frames excluded).
+    input_size : tuple of int
+        (width, height) of the taught input frames.
+    motion : TaughtMotion
+        What the source knew of the taught motion (all NaN when nothing).
+    metadata : dict
+        Free-form JSON-ready information (source, creation time, skipped frames).
+    """
+
+    config: Config
+    paths: tuple[PathModel, ...]
+    n_frames: int
+    input_size: tuple[int, int]
+    motion: TaughtMotion
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if len(self.paths) != self.config.teach.n_paths:
+            raise RouteError(
+                f"route has {len(self.paths)} paths but its configuration names "
+                f"{self.config.teach.n_paths}"
+            )
+        d = self.config.gist.size
+        for p in self.paths:
+            if p.keyframes.shape[1] != d:
+                raise RouteError(
+                    f"descriptor length {p.keyframes.shape[1]} does not match the "
+                    f"configuration's {d}"
+                )
+
+    @property
+    def n_paths(self) -> int:
+        """Number of paths."""
+        return len(self.paths)
+
+    @property
+    def segments(self) -> tuple[int, ...]:
+        """Number of segments of each path."""
+        return tuple(p.n_segments for p in self.paths)

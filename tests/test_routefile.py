@@ -1,0 +1,516 @@
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import gisthoming.routefile as rf
+from gisthoming.config import Config
+from gisthoming.errors import RouteFileError
+from gisthoming.route import PathModel, Route, TaughtMotion
+
+SEGMENTS = (5, 7, 6)
+
+
+def unit_rows(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    x = np.abs(rng.normal(size=shape)) + 0.05
+    return (x / np.linalg.norm(x, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def make_route(
+    storage: str = "float32", segments: tuple[int, ...] = SEGMENTS, seed: int = 0
+) -> Route:
+    config = Config().replace(**{"teach.storage": storage})
+    rng = np.random.default_rng(seed)
+    d, k = config.gist.size, config.teach.n_components
+    paths = []
+    for offset, s in zip(config.teach.path_offsets, segments, strict=True):
+        components = np.stack([np.linalg.qr(rng.normal(size=(d, k)))[0].T for _ in range(s)])
+        components[-1, -1] = 0.0  # a segment with too few frames for k components
+        eigenvalues = rng.uniform(0.01, 1.0, size=(s, k))
+        eigenvalues[-1, -1] = 0.0
+        counts = rng.integers(1, 12, size=s).astype(np.int64)
+        paths.append(
+            PathModel(
+                offset_px=offset,
+                keyframes=unit_rows(rng, (s, d)),
+                means=unit_rows(rng, (s, d)),
+                components=components.astype(np.float32),
+                eigenvalues=eigenvalues.astype(np.float32),
+                frame_counts=counts,
+                start_frames=np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64),
+                contrast=rng.uniform(0.1, 0.5, size=s).astype(np.float32),
+            )
+        )
+    n = 40
+    speed = np.full(n, 0.3)
+    speed[::7] = np.nan
+    motion = TaughtMotion(
+        timestamps=np.arange(n) / 15.0 + 1.7e9,
+        forward_speed=speed,
+        turn_rate=np.linspace(-0.4, 0.4, n),
+    )
+    metadata = {"source": "folder:/data/run 1", "skipped": [3, 9], "note": "ünïcode"}
+    return Route(
+        config=config,
+        paths=tuple(paths),
+        n_frames=n,
+        input_size=(640, 480),
+        motion=motion,
+        metadata=metadata,
+    )
+
+
+def canonical_sha(header: dict[str, Any]) -> str:
+    body = {k: v for k, v in header.items() if k != "header_sha256"}
+    return hashlib.sha256(
+        json.dumps(body, sort_keys=True, separators=(",", ":")).encode()
+    ).hexdigest()
+
+
+def rewrite(src: Path, dst: Path, change: Callable[[str, bytes], bytes | None]) -> None:
+    """Copy the archive ``src`` to ``dst`` member by member; ``change`` may alter or drop one."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name in zin.namelist():
+            data = change(name, zin.read(name))
+            if data is not None:
+                zout.writestr(name, data)
+
+
+def edit_header(
+    src: Path, dst: Path, edit: Callable[[dict[str, Any]], None], reseal: bool = True
+) -> None:
+    def change(name: str, data: bytes) -> bytes:
+        if name != rf.HEADER_MEMBER:
+            return data
+        header = json.loads(data)
+        edit(header)
+        if reseal:
+            header["header_sha256"] = canonical_sha(header)
+        return json.dumps(header).encode()
+
+    rewrite(src, dst, change)
+
+
+def npy(a: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, a, allow_pickle=False)
+    return buf.getvalue()
+
+
+@pytest.fixture
+def saved(tmp_path: Path) -> tuple[Route, Path]:
+    route = make_route("float32")
+    path = tmp_path / "r.route"
+    rf.save_route(route, path)
+    return route, path
+
+
+def assert_paths_close(a: Route, b: Route, atol: float) -> None:
+    for pa, pb in zip(a.paths, b.paths, strict=True):
+        assert pb.offset_px == pa.offset_px
+        for name in ("keyframes", "means", "components", "eigenvalues", "contrast"):
+            got = getattr(pb, name)
+            assert got.dtype == np.float32 and got.shape == getattr(pa, name).shape
+            np.testing.assert_allclose(got, getattr(pa, name), rtol=0, atol=atol, err_msg=name)
+        for name in ("frame_counts", "start_frames"):
+            assert getattr(pb, name).dtype == np.int64
+            np.testing.assert_array_equal(getattr(pb, name), getattr(pa, name))
+
+
+# -- round trips ------------------------------------------------------------------------------
+
+
+def test_float32_round_trip_is_exact(saved: tuple[Route, Path]) -> None:
+    route, path = saved
+    loaded = rf.load_route(path)
+    assert loaded.segments == SEGMENTS
+    assert_paths_close(route, loaded, atol=0.0)
+
+
+def test_float16_round_trip(tmp_path: Path) -> None:
+    route = make_route("float16")
+    rf.save_route(route, tmp_path / "r.route")
+    loaded = rf.load_route(tmp_path / "r.route")
+    assert_paths_close(route, loaded, atol=1e-3)
+    assert loaded.config.teach.storage == "float16"
+
+
+def test_q8_round_trip(tmp_path: Path) -> None:
+    route = make_route("q8")
+    rf.save_route(route, tmp_path / "r.route")
+    loaded = rf.load_route(tmp_path / "r.route")
+    for pa, pb in zip(route.paths, loaded.paths, strict=True):
+        for name in ("keyframes", "means"):
+            a, b = getattr(pa, name), getattr(pb, name)
+            assert b.dtype == np.float32 and b.shape == a.shape
+            cos = (a * b).sum(axis=1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
+            assert cos.min() > 0.9999, name
+        assert pb.components.dtype == np.float32
+        np.testing.assert_allclose(pb.components, pa.components, rtol=0, atol=1e-2)
+        assert np.all(pb.components[-1, -1] == 0.0)  # the zero row stays exactly zero
+        assert np.any(pb.components[-1, 0] != 0.0)
+        np.testing.assert_array_equal(pb.eigenvalues, pa.eigenvalues)  # always float32
+        np.testing.assert_array_equal(pb.start_frames, pa.start_frames)
+
+
+def test_q8_error_is_at_most_half_a_step(tmp_path: Path) -> None:
+    route = make_route("q8", seed=3)
+    rf.save_route(route, tmp_path / "r.route")
+    loaded = rf.load_route(tmp_path / "r.route")
+    for pa, pb in zip(route.paths, loaded.paths, strict=True):
+        for name in ("keyframes", "means"):
+            a, b = getattr(pa, name), getattr(pb, name)
+            step = (a.max(axis=1) - a.min(axis=1)) / 255
+            assert np.all(np.abs(a - b).max(axis=1) <= step * 0.501 + 1e-7), name
+        step = np.abs(pa.components).max(axis=2) / 127
+        assert np.all(np.abs(pa.components - pb.components).max(axis=2) <= step * 0.501 + 1e-7)
+
+
+def test_config_metadata_and_motion_round_trip(saved: tuple[Route, Path]) -> None:
+    route, path = saved
+    loaded = rf.load_route(path)
+    assert loaded.config == route.config
+    assert loaded.metadata == route.metadata
+    assert loaded.n_frames == route.n_frames and loaded.input_size == (640, 480)
+    np.testing.assert_array_equal(loaded.motion.timestamps, route.motion.timestamps)
+    assert np.isnan(loaded.motion.forward_speed[::7]).all()
+    np.testing.assert_allclose(
+        loaded.motion.forward_speed, route.motion.forward_speed, rtol=1e-6
+    )  # NaNs compare equal here
+    np.testing.assert_allclose(loaded.motion.turn_rate, route.motion.turn_rate, rtol=1e-6)
+
+
+def test_metadata_is_normalised_through_json(tmp_path: Path) -> None:
+    route = make_route("float32")
+    route.metadata.update({2: "two", 10: "ten"}, pair=(1, 2))
+    rf.save_route(route, tmp_path / "r.route")
+    loaded = rf.load_route(tmp_path / "r.route")
+    assert loaded.metadata["2"] == "two" and loaded.metadata["10"] == "ten"
+    assert loaded.metadata["pair"] == [1, 2]
+
+
+def test_file_is_readable_without_gisthoming(saved: tuple[Route, Path]) -> None:
+    route, path = saved
+    with zipfile.ZipFile(path) as zf:
+        assert zf.namelist()[0] == "gisthoming-route.json"
+        assert all(i.compress_type == zipfile.ZIP_DEFLATED for i in zf.infolist())
+        header = json.loads(zf.read("gisthoming-route.json"))
+        assert header["format"] == "gisthoming-route" and header["format_version"] == 1
+        assert header["header_sha256"] == canonical_sha(header)
+        assert header["created"].endswith("Z")
+        assert [p["n_segments"] for p in header["paths"]] == list(SEGMENTS)
+        for name, entry in header["arrays"].items():
+            a = np.load(io.BytesIO(zf.read(name + ".npy")), allow_pickle=False)
+            assert a.dtype.name == entry["dtype"] and list(a.shape) == entry["shape"]
+            assert hashlib.sha256(a.tobytes()).hexdigest() == entry["sha256"]
+        kf = np.load(io.BytesIO(zf.read("path1/keyframes.npy")))
+        np.testing.assert_array_equal(kf, route.paths[1].keyframes)
+        assert np.load(io.BytesIO(zf.read("path0/start_frames.npy"))).dtype == np.int32
+
+
+def test_q8_file_layout(tmp_path: Path) -> None:
+    rf.save_route(make_route("q8"), tmp_path / "r.route")
+    arrays = rf.read_header(tmp_path / "r.route")["arrays"]
+    assert arrays["path0/keyframes"]["dtype"] == "uint8"
+    assert arrays["path0/keyframes"]["encoding"] == "q8"
+    assert arrays["path2/keyframes_q8_params"]["shape"] == [6, 2]
+    assert arrays["path1/components"]["dtype"] == "int8"
+    assert arrays["path1/components_q8_scale"]["shape"] == [7, 2]
+    assert arrays["path1/components_q8_scale"]["encoding"] == "raw"
+    assert arrays["path1/eigenvalues"]["dtype"] == "float32"
+    assert arrays["path1/eigenvalues"]["encoding"] == "raw"
+    assert arrays["motion/timestamps"]["dtype"] == "float64"
+    assert arrays["motion/turn_rate"]["dtype"] == "float32"
+
+
+def test_bytes_returned_and_size_report(tmp_path: Path) -> None:
+    sizes = {}
+    for storage in ("float32", "float16", "q8"):
+        route = make_route(storage)
+        path = tmp_path / f"{storage}.route"
+        n = rf.save_route(route, path)
+        assert n == path.stat().st_size
+        sizes[storage] = n
+        report = rf.route_size_report(route, n)
+        assert report == {
+            "paths": 3,
+            "segments": [5, 7, 6],
+            "bytes": n,
+            "bytes_per_segment": n / 6,
+            "bytes_per_path_segment": n / 18,
+            "storage": storage,
+        }
+    assert sizes["q8"] < sizes["float16"] < sizes["float32"]
+
+
+def test_save_replaces_an_existing_file(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    rf.save_route(make_route("float32", segments=(2, 3, 4), seed=5), path)
+    assert rf.load_route(path).segments == (2, 3, 4)
+    assert [p.name for p in path.parent.iterdir()] == ["r.route"]
+
+
+def test_save_refuses_non_finite_descriptors(tmp_path: Path) -> None:
+    route = make_route("float32")
+    route.paths[0].keyframes[1, 3] = np.nan
+    with pytest.raises(RouteFileError, match="non-finite"):
+        rf.save_route(route, tmp_path / "r.route")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_save_refuses_float16_overflow(tmp_path: Path) -> None:
+    route = make_route("float16")
+    route.paths[2].means[0, 0] = 1e6
+    with pytest.raises(RouteFileError, match="path2/means overflows float16"):
+        rf.save_route(route, tmp_path / "r.route")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", [object(), float("nan"), {1, 2}])
+def test_save_refuses_metadata_that_is_not_json(tmp_path: Path, value: Any) -> None:
+    route = make_route("float32")
+    route.metadata["bad"] = value
+    with pytest.raises(RouteFileError, match="metadata or configuration is not JSON"):
+        rf.save_route(route, tmp_path / "r.route")
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- damaged, foreign and unsupported files ---------------------------------------------------
+
+
+def assert_load_fails(path: Path, match: str | None = None) -> RouteFileError:
+    with pytest.raises(RouteFileError, match=match) as info:
+        rf.load_route(path)
+    message = str(info.value)
+    assert str(path) in message and "\n" not in message
+    return info.value
+
+
+@pytest.mark.parametrize("fraction", [0.0005, 0.1, 0.5, 0.9, -1])
+def test_truncated_file(saved: tuple[Route, Path], fraction: float) -> None:
+    _, path = saved
+    data = path.read_bytes()
+    cut = len(data) - 1 if fraction < 0 else max(1, int(len(data) * fraction))
+    path.write_bytes(data[:cut])
+    assert_load_fails(path, "truncated or corrupt")
+
+
+@pytest.mark.parametrize("fraction", [0.25, 0.5, 0.75])
+def test_raw_byte_flip(saved: tuple[Route, Path], fraction: float) -> None:
+    _, path = saved
+    data = bytearray(path.read_bytes())
+    data[int(len(data) * fraction)] ^= 0xFF
+    path.write_bytes(bytes(data))
+    assert_load_fails(path)
+
+
+def test_changed_array_payload_with_valid_crc(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+
+    def change(name: str, data: bytes) -> bytes:
+        if name != "path0/keyframes.npy":
+            return data
+        flipped = bytearray(data)
+        flipped[-5] ^= 0x01
+        return bytes(flipped)
+
+    rewrite(path, bad, change)
+    assert_load_fails(bad, "corrupt: checksum mismatch in path0/keyframes")
+
+
+def test_header_edit_without_checksum(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+    edit_header(path, bad, lambda h: h.update(n_frames=41), reseal=False)
+    assert_load_fails(bad, "checksum mismatch in header")
+    with pytest.raises(RouteFileError, match="checksum mismatch in header"):
+        rf.read_header(bad)
+
+
+def test_newer_format_version(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    bad = path.with_name("v2.route")
+    edit_header(path, bad, lambda h: h.update(format_version=2))
+    err = assert_load_fails(bad, "newer")
+    assert "format version 2; this one reads 1" in str(err) and "upgrade" in str(err)
+    with pytest.raises(RouteFileError, match="newer"):
+        rf.read_header(bad)
+
+
+@pytest.mark.parametrize("version", [0, -3, "1", 1.0, None, True])
+def test_old_or_unknown_format_version(saved: tuple[Route, Path], version: Any) -> None:
+    _, path = saved
+    bad = path.with_name("old.route")
+    edit_header(path, bad, lambda h: h.update(format_version=version))
+    assert_load_fails(bad, "unsupported format version")
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda h: h.update(format="other-format"), "not a gisthoming route file"),
+        (lambda h: h["config"]["teach"].update(threshold_rad=5.0), "invalid configuration"),
+        (lambda h: h["config"]["teach"].update(path_offsets=[0]), "paths"),
+        (lambda h: h["config"].update(bogus={}), "invalid configuration"),
+        (lambda h: h.update(storage="float16"), "storage"),
+        (lambda h: h["arrays"]["path0/means"].update(shape=[5, 479]), "path0/means"),
+        (lambda h: h["arrays"]["path2/contrast"].update(dtype="float64"), "path2/contrast"),
+        (lambda h: h["arrays"].pop("motion/turn_rate"), "array list"),
+        (lambda h: h["paths"][1].update(n_segments=8), "8 segments"),
+        (lambda h: h.pop("metadata"), "metadata"),
+    ],
+)
+def test_inconsistent_header(
+    saved: tuple[Route, Path], edit: Callable[[dict[str, Any]], None], match: str
+) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+    edit_header(path, bad, edit)
+    assert_load_fails(bad, match)
+
+
+def test_missing_array_member(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+    rewrite(path, bad, lambda name, data: None if name == "path1/contrast.npy" else data)
+    assert_load_fails(bad, "members do not match")
+
+
+def test_non_finite_array_with_valid_checksums(saved: tuple[Route, Path]) -> None:
+    route, path = saved
+    bad = path.with_name("nan.route")
+    kf = route.paths[0].keyframes.copy()
+    kf[2, 7] = np.nan
+    sha = hashlib.sha256(kf.tobytes()).hexdigest()
+
+    def change(name: str, data: bytes) -> bytes:
+        if name == "path0/keyframes.npy":
+            return npy(kf)
+        if name == rf.HEADER_MEMBER:
+            header = json.loads(data)
+            header["arrays"]["path0/keyframes"]["sha256"] = sha
+            header["header_sha256"] = canonical_sha(header)
+            return json.dumps(header).encode()
+        return data
+
+    rewrite(path, bad, change)
+    assert_load_fails(bad, "non-finite values in path0/keyframes")
+
+
+def test_zip_without_header_member(tmp_path: Path) -> None:
+    bad = tmp_path / "other.zip"
+    with zipfile.ZipFile(bad, "w") as zf:
+        zf.writestr("readme.txt", "hello")
+    assert_load_fails(bad, "not a gisthoming route file")
+
+
+def test_header_not_first_member(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+    with zipfile.ZipFile(path) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for name in reversed(zin.namelist()):
+            zout.writestr(name, zin.read(name))
+    assert_load_fails(bad, "not a gisthoming route file")
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        (b"\x89PNG\r\n\x1a\n" + bytes(200), "not a ZIP archive"),
+        (b"", "empty file"),
+        (b"teach:\n  threshold_rad: 0.1\n", "not a ZIP archive"),
+        (None, "not a gisthoming route file"),  # an .npz written by numpy
+    ],
+)
+def test_foreign_files(tmp_path: Path, content: bytes | None, match: str) -> None:
+    path = tmp_path / "foreign.route"
+    if content is None:
+        with path.open("wb") as f:
+            np.savez(f, keyframes=np.ones((3, 480), np.float32))
+    else:
+        path.write_bytes(content)
+    assert_load_fails(path, match)
+    with pytest.raises(RouteFileError, match=match):
+        rf.read_header(path)
+
+
+def test_missing_file_and_directory(tmp_path: Path) -> None:
+    assert_load_fails(tmp_path / "nope.route", "no such route file")
+    assert_load_fails(tmp_path / "nodir" / "nope.route", "no such route file")
+    assert_load_fails(tmp_path, "is a directory")
+
+
+def test_read_header_does_not_read_arrays(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+    rewrite(path, bad, lambda name, data: b"garbage" if name.endswith(".npy") else data)
+    header = rf.read_header(bad)
+    assert header["format"] == rf.FORMAT_NAME and header["format_version"] == rf.FORMAT_VERSION
+    assert header["storage"] == "float32" and header["n_frames"] == 40
+    assert Config.from_dict(header["config"]) == Config().replace(**{"teach.storage": "float32"})
+    assert_load_fails(bad, "truncated or corrupt")
+
+
+# -- atomic save ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("error", [RuntimeError, KeyboardInterrupt, OSError])
+@pytest.mark.parametrize("existing", [False, True])
+def test_interrupted_save_leaves_no_trace(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, error: type[BaseException], existing: bool
+) -> None:
+    path = tmp_path / "r.route"
+    if existing:
+        rf.save_route(make_route("float32", segments=(2, 2, 2)), path)
+    before = path.read_bytes() if existing else None
+    real = np.lib.format.write_array
+    calls = []
+
+    def failing(*args: Any, **kwargs: Any) -> None:
+        calls.append(1)
+        if len(calls) == 9:
+            raise error("disk on fire")
+        real(*args, **kwargs)
+
+    monkeypatch.setattr(np.lib.format, "write_array", failing)
+    expected = RouteFileError if error is OSError else error
+    with pytest.raises(expected):
+        rf.save_route(make_route("float32"), path)
+    assert len(calls) == 9
+    assert [p.name for p in tmp_path.iterdir()] == (["r.route"] if existing else [])
+    if existing:
+        assert path.read_bytes() == before
+        assert rf.load_route(path).segments == (2, 2, 2)
+
+
+@pytest.mark.parametrize("target", ["fsync", "replace"])
+def test_failure_after_writing_leaves_no_trace(
+    saved: tuple[Route, Path], monkeypatch: pytest.MonkeyPatch, target: str
+) -> None:
+    _, path = saved
+    before = path.read_bytes()
+
+    def boom(*args: Any, **kwargs: Any) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(rf.os, target, boom)
+    with pytest.raises(RouteFileError, match=r"cannot write route file .*No space left"):
+        rf.save_route(make_route("q8"), path)
+    monkeypatch.undo()
+    assert [p.name for p in path.parent.iterdir()] == ["r.route"]
+    assert path.read_bytes() == before
+
+
+def test_save_into_missing_directory(tmp_path: Path) -> None:
+    with pytest.raises(RouteFileError, match="cannot write route file"):
+        rf.save_route(make_route("float32"), tmp_path / "missing" / "r.route")
+    assert list(tmp_path.iterdir()) == []

@@ -66,9 +66,9 @@ class GistConfig:
     floats (Table 4.1).
 
     ``mode="fast"`` computes each filter's response magnitude from the part of the spectrum
-    where its transfer function exceeds ``support_threshold``, folded onto a grid ``stride``
-    times coarser in each direction (exact samples of the response on every ``stride``-th
-    pixel), and averages the samples over each cell. ``mode="exact"`` computes full-resolution
+    where its transfer function exceeds ``support_threshold``, folded onto a grid
+    ``stride = (rows, columns)`` times coarser (exact samples of the response on every
+    ``stride``-th pixel), and averages the samples over each cell. ``mode="exact"`` computes full-resolution
     responses as LMgist does (slow; for checks and benchmarks).
 
     ``prefilter_fc`` is LMgist's ``fc_prefilt`` in cycles per working-image width;
@@ -80,8 +80,8 @@ class GistConfig:
     prefilter_fc: float = 4.0
     boundary: int = 16
     mode: GistMode = "fast"
-    stride: int = 4
-    support_threshold: float = 0.01
+    stride: tuple[int, int] = (4, 4)
+    support_threshold: float = 0.05
 
     @property
     def n_filters(self) -> int:
@@ -104,14 +104,14 @@ class GistConfig:
             raise ConfigError(f"gist.orientations must be positive, got {self.orientations}")
         if len(self.grid) != 2 or min(self.grid) < 1:
             raise ConfigError(f"gist.grid must be (columns, rows) >= 1, got {self.grid}")
-        if self.prefilter_fc <= 0:
-            raise ConfigError(f"gist.prefilter_fc must be > 0, got {self.prefilter_fc}")
+        if not (math.isfinite(self.prefilter_fc) and self.prefilter_fc > 0):
+            raise ConfigError(f"gist.prefilter_fc must be finite and > 0, got {self.prefilter_fc}")
         if self.boundary < 0:
             raise ConfigError(f"gist.boundary must be >= 0, got {self.boundary}")
         if self.mode not in ("fast", "exact"):
             raise ConfigError(f"gist.mode must be 'fast' or 'exact', got {self.mode!r}")
-        if self.stride < 1 or self.stride > 16:
-            raise ConfigError(f"gist.stride must be in 1..16, got {self.stride}")
+        if len(self.stride) != 2 or not all(1 <= int(v) <= 16 for v in self.stride):
+            raise ConfigError(f"gist.stride must be (rows, columns) in 1..16, got {self.stride}")
         if not 0.0 <= self.support_threshold < 1.0:
             raise ConfigError(
                 f"gist.support_threshold must be in [0, 1), got {self.support_threshold}"
@@ -181,9 +181,10 @@ class RepeatConfig:
     segment. ``refine_heading`` re-runs the heading search against the keyframe of the newly
     localized segment (False: the thesis's Algorithm 2 order, heading from the segment before
     localization). ``localize_at`` places each path's window for localization at the fused
-    heading (``"fused"``: the common rotation; forward motion pushes the side windows' own best
-    offsets outwards, towards the keyframe being left, which biases localization backwards) or
-    at the path's own best offset (``"path"``, Algorithm 2).
+    heading (``"fused"``: the rotation common to all paths) or at the path's own best offset
+    for the current keyframe (``"path"``, Algorithm 2). Forward motion pushes the side windows'
+    own best offsets outwards, towards the view of the keyframe being left, which biases
+    Algorithm 2's localization backwards; the fused offset cancels that to first order.
     """
 
     window_behind: int = 1
@@ -208,7 +209,7 @@ class RepeatConfig:
         if self.finish_rule not in ("all", "majority", "any"):
             raise ConfigError(f"repeat.finish_rule: unknown rule {self.finish_rule!r}")
         if self.localize_at not in ("fused", "path"):
-            raise ConfigError(f"repeat.localize_at must be 'fused' or 'path', got {self.localize_at!r}")
+            raise ConfigError(f"repeat.localize_at must be fused or path, got {self.localize_at!r}")
 
 
 @dataclass(frozen=True)
@@ -228,10 +229,14 @@ class ControlConfig:
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
-        if self.gain < 0:
-            raise ConfigError(f"control.gain must be >= 0, got {self.gain}")
-        if self.max_angular <= 0:
-            raise ConfigError(f"control.max_angular must be > 0, got {self.max_angular}")
+        if not (math.isfinite(self.gain) and self.gain >= 0):
+            raise ConfigError(f"control.gain must be a finite number >= 0, got {self.gain}")
+        if not (math.isfinite(self.max_angular) and self.max_angular > 0):
+            raise ConfigError(f"control.max_angular must be finite and > 0, got {self.max_angular}")
+        if not (math.isfinite(self.forward_speed) and self.forward_speed >= 0):
+            raise ConfigError(
+                f"control.forward_speed must be a finite number >= 0, got {self.forward_speed}"
+            )
         if not 1.0 <= self.hfov_deg <= 360.0:
             raise ConfigError(f"control.hfov_deg must be in [1, 360], got {self.hfov_deg}")
 
@@ -256,7 +261,7 @@ class Config:
         return self
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready nested dictionary (tuples become lists)."""
+        """A nested dictionary of plain values (JSON writes the tuples as lists)."""
         return dataclasses.asdict(self)
 
     @classmethod
@@ -293,16 +298,48 @@ class Config:
 
 
 def _section_from_dict(kind: type[Any], section: str, values: dict[str, Any]) -> Any:
+    """Build one section, checking each value against the type of the field's default."""
     known = {f.name: f for f in dataclasses.fields(kind)}
     kwargs: dict[str, Any] = {}
     for key, value in values.items():
         if key not in known:
             raise ConfigError(f"unknown configuration key {section}.{key}")
-        default = known[key].default
-        if isinstance(default, tuple) or isinstance(value, list):
-            value = tuple(value)
-        kwargs[key] = value
+        default = kind().__getattribute__(key)
+        kwargs[key] = _coerce(f"{section}.{key}", value, default)
     return kind(**kwargs)
+
+
+def _coerce(name: str, value: Any, default: Any) -> Any:
+    """``value`` converted to the type of ``default``, or a :class:`ConfigError`."""
+    if value is None:
+        if name == "repeat.max_shift_px":
+            return None
+        raise ConfigError(f"{name} must not be null")
+    if isinstance(default, tuple):
+        if name == "gist.stride" and isinstance(value, int) and not isinstance(value, bool):
+            value = (value, value)  # one stride for both directions
+        if not isinstance(value, list | tuple) or not value:
+            raise ConfigError(f"{name} must be a list of numbers, got {value!r}")
+        return tuple(_coerce(name, v, default[0]) for v in value)
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name} must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int) or (default is None and name == "repeat.max_shift_px"):
+        if isinstance(value, bool) or not isinstance(value, int | float) or value != int(value):
+            raise ConfigError(f"{name} must be an integer, got {value!r}")
+        return int(value)
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{name} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{name} must be finite, got {value!r}")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} must be a string, got {value!r}")
+        return value
+    return value
 
 
 def _positive(name: str, value: int, minimum: int = 1) -> None:

@@ -90,7 +90,8 @@ def reconstruction_similarity(
 
     Parameters
     ----------
-    v : ndarray, shape (D,)
+    v : ndarray, shape (D,) or (S, D)
+        One descriptor for all segments, or one per segment.
     means : ndarray, shape (S, D)
     components : ndarray, shape (S, k, D)
 
@@ -100,10 +101,10 @@ def reconstruction_similarity(
         ``cos(v, U_s^T U_s (v - mu_s) + mu_s)`` for each s (thesis eq. 3.3-3.4); 0 where ``v``
         or the reconstruction is zero.
     """
-    v64 = np.asarray(v, dtype=np.float64)
-    centred = v64[None, :] - means  # (S, D)
+    v64 = np.broadcast_to(np.asarray(v, dtype=np.float64), means.shape)
+    centred = v64 - means  # (S, D)
     coeffs = np.einsum("skd,sd->sk", components, centred)  # eq. 3.3
     recon = np.einsum("sk,skd->sd", coeffs, components) + means  # eq. 3.4
-    num = recon @ v64
-    den = np.linalg.norm(recon, axis=1) * np.linalg.norm(v64)
+    num = np.einsum("sd,sd->s", recon, v64)
+    den = np.linalg.norm(recon, axis=1) * np.linalg.norm(v64, axis=1)
     return np.where(den > _EPS, num / np.maximum(den, _EPS), 0.0)

@@ -9,11 +9,11 @@ position to a keyframe is a handful of vectorised operations (:meth:`GistMaps.si
 Fast responses (``GistConfig.mode = "fast"``). Each Gabor transfer function is band-limited.
 The spectrum of the padded image is multiplied by the transfer function only inside the
 filter's support (``G > support_threshold``), and the product is folded (summed modulo the
-grid size) onto a grid ``stride`` times coarser in each direction. The inverse FFT of that
-small grid gives the response at every ``stride``-th pixel exactly (folding is the frequency-
+grid size) onto a grid ``stride = (sy, sx)`` times coarser. The inverse FFT of that
+small grid gives the response at every ``sy``-th row and ``sx``-th column exactly (folding is the frequency-
 domain image of subsampling); its magnitude is unaffected by the phase ramps that the choice
 of frequency origin introduces. Cell means are then means over those samples (each sample
-standing for its ``stride x stride`` block). Cost: one forward FFT, a multiply over each
+standing for its ``sy x sx`` block). Cost: one forward FFT, a multiply over each
 filter's support, and small inverse FFTs, instead of one full-size inverse FFT per filter.
 
 ``mode = "exact"`` is the straightforward implementation: one full-size complex inverse FFT
@@ -29,6 +29,7 @@ L2-normalised. A blank (constant) image gives an all-zero descriptor.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -85,23 +86,37 @@ def prefilter(x: FloatArray, fc: float, *, fast: bool) -> FloatArray | None:
     -------
     ndarray of float32, shape (H, W), or None if the image is constant (blank).
     """
-    lo, hi = float(x.min()), float(x.max())
+    lo, hi, _, _ = cv2.minMaxLoc(x)
     if not hi - lo > 1e-6 * max(1.0, abs(hi)):
         return None
-    img = np.log1p((x - np.float32(lo)) * np.float32(255.0 / (hi - lo)))
+    scale = 255.0 / (hi - lo)
+    # In-place OpenCV operations: each pass over the image is memory-bound.
+    img = np.empty_like(x)
+    cv2.multiply(x, scale, dst=img)
+    cv2.add(img, 1.0 - lo * scale, dst=img)
+    cv2.log(img, dst=img)  # log(1 + [0, 255])
     sigma = lowpass_sigma(x.shape[1], fc)
     lowpass = _lowpass_fast if fast else _lowpass_exact
-    white = img - lowpass(img, sigma)
-    local = np.sqrt(np.abs(lowpass(white * white, sigma)))
-    return np.asarray(white / (np.float32(0.2) + local), dtype=np.float32)
+    cv2.subtract(img, lowpass(img, sigma), dst=img)  # whitened
+    energy = lowpass(cv2.multiply(img, img), sigma)
+    cv2.max(energy, 0.0, dst=energy)
+    cv2.sqrt(energy, dst=energy)
+    cv2.add(energy, 0.2, dst=energy)
+    cv2.divide(img, energy, dst=img)
+    return img
 
 
 def _fast_length(n: int, stride: int) -> int:
-    """Smallest even multiple of ``stride`` >= n whose quotient is a fast FFT length."""
-    m = int(scipy.fft.next_fast_len(-(-n // stride), real=False))
-    while (m * stride) % 2:
-        m = int(scipy.fft.next_fast_len(m + 1, real=False))
-    return m * stride
+    """Smallest even multiple of ``stride`` >= n whose quotient is a 5-smooth FFT length."""
+    m = -(-n // stride)
+    while True:
+        k = m
+        for p in (2, 3, 5):
+            while k % p == 0:
+                k //= p
+        if k == 1 and (m * stride) % 2 == 0:
+            return m * stride
+        m += 1
 
 
 def _coverage(edges: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
@@ -154,17 +169,23 @@ class GistExtractor:
         self.width = image.width
         self.height = image.height
         self.fast = gist.mode == "fast"
-        s = gist.stride if self.fast else 1
-        self.stride = s
-        self.pad = -(-gist.boundary // s) * s
+        sy, sx = gist.stride if self.fast else (1, 1)
+        self.stride = (sy, sx)
+        # Padding: at least ``boundary``, a multiple of the stride so that samples fall on
+        # image pixels 0, s, 2s, ...
+        self.pad_y = -(-gist.boundary // sy) * sy
+        self.pad_x = -(-gist.boundary // sx) * sx
         self.padded = (
-            _fast_length(self.height + 2 * self.pad, s),
-            _fast_length(self.width + 2 * self.pad, s),
+            _fast_length(self.height + 2 * self.pad_y, sy),
+            _fast_length(self.width + 2 * self.pad_x, sx),
         )
-        self.grid = (self.padded[0] // s, self.padded[1] // s)
+        self.grid = (self.padded[0] // sy, self.padded[1] // sx)
         yy, xx = np.indices(self.padded)
         self._checker = np.where((yy + xx) % 2 == 0, 1.0, -1.0).astype(np.float32)
         bank = gabor_bank(gist.orientations, self.padded)
+        # Scratch buffer of the folded spectra (so an extractor is not thread-safe).
+        self._folded = np.empty((gist.n_filters, *self.grid) if self.fast else (0, 0, 0),
+                                dtype=np.complex64)
         if self.fast:
             self._bands = [self._band(np.fft.fftshift(g)) for g in bank]
             self._bank = None
@@ -175,18 +196,23 @@ class GistExtractor:
         # ``s`` pixel rows centred on it).
         n_cols, n_rows = gist.grid
         top = (self.height - window_height) / 2.0
-        ys = np.arange(self.grid[0]) * s - self.pad + 0.5
-        edges = np.concatenate([ys - s / 2.0, [ys[-1] + s / 2.0]])
+        ys = np.arange(self.grid[0]) * sy - self.pad_y + 0.5
+        edges = np.concatenate([ys - sy / 2.0, [ys[-1] + sy / 2.0]])
         band_lo = top + np.arange(n_rows) * window_height / n_rows
         band_hi = band_lo + window_height / n_rows
         self._row_weights = (
             _coverage(edges, band_lo, band_hi) / (window_height / n_rows)
         ).astype(np.float32)  # (R, grid_rows)
-        # Integral along x at every integer pixel edge 0..W, from the sample columns.
-        xs = np.arange(self.grid[1]) * s - self.pad + 0.5
-        xedges = np.concatenate([xs - s / 2.0, [xs[-1] + s / 2.0]])
-        px = np.arange(self.width + 1, dtype=np.float64)
-        self._col_integral = _coverage(xedges, np.zeros_like(px), px).T.astype(np.float32)
+        # Integral along x at every integer pixel edge 0..W: linear interpolation of the
+        # cumulative sum at the sample edges (exact for samples standing for sx-wide blocks).
+        xs = np.arange(self.grid[1]) * sx - self.pad_x + 0.5
+        x0 = xs[0] - sx / 2.0
+        pos = (np.arange(self.width + 1, dtype=np.float64) - x0) / sx  # in sample units
+        self._col_index = np.floor(pos).astype(np.int64)
+        self._col_frac = (pos - self._col_index).astype(np.float32)
+        self._col_scale = np.float32(sx)
+        if self.fast:  # the IFFT of the folded grid is (sy * sx) times the true response
+            self._row_weights /= np.float32(sy * sx)
         self.sigma = lowpass_sigma(self.width, gist.prefilter_fc)
 
     def _band(self, g_shifted: NDArray[np.float32]) -> _Band:
@@ -218,7 +244,7 @@ class GistExtractor:
         Returns
         -------
         ndarray of float32, shape (n_filters, grid_rows, grid_cols), or None if blank.
-            Sample ``[k, m, n]`` is the magnitude at padded pixel ``(stride*m, stride*n)``.
+            Sample ``[k, m, n]`` is the magnitude at padded pixel ``(sy * m, sx * n)``.
         """
         if working.shape != (self.height, self.width):
             raise ValueError(
@@ -228,9 +254,9 @@ class GistExtractor:
         if pre is None:
             return None
         hp, wp = self.padded
-        b = self.pad
+        by, bx = self.pad_y, self.pad_x
         padded = cv2.copyMakeBorder(
-            pre, b, hp - self.height - b, b, wp - self.width - b, cv2.BORDER_REFLECT
+            pre, by, hp - self.height - by, bx, wp - self.width - bx, cv2.BORDER_REFLECT
         )
         if self._bank is not None:
             spectrum = scipy.fft.fft2(padded, workers=1).astype(np.complex64)
@@ -238,17 +264,22 @@ class GistExtractor:
             return np.abs(z).astype(np.float32)
         # Modulating by (-1)^(x+y) centres the spectrum (an fftshift without the copy).
         spectrum = scipy.fft.fft2(padded * self._checker, workers=1)
-        gh, gw = self.grid
-        folded = np.zeros((len(self._bands), gh, gw), dtype=np.complex64)
+        folded = self._folded
         for k, band in enumerate(self._bands):
             prod = spectrum[band.rows, band.cols] * band.weights
             out = folded[k]
+            first = True
             for rs, cs, h, w in band.pieces:
-                out[:h, :w] += prod[rs, cs]
-        z = scipy.fft.ifft2(folded, axes=(-2, -1), workers=1, overwrite_x=True)
-        mag = np.abs(z)
-        mag *= np.float32(1.0 / self.stride**2)
-        return mag
+                if first and (h, w) == out.shape:
+                    out[...] = prod[rs, cs]
+                elif first:
+                    out.fill(0)
+                    out[:h, :w] = prod[rs, cs]
+                else:
+                    out[:h, :w] += prod[rs, cs]
+                first = False
+        z = scipy.fft.ifft2(folded, axes=(-2, -1), workers=1)
+        return np.abs(z)
 
     def maps(self, working: FloatArray) -> GistMaps:
         """Gist maps of a working image (shape (H, W), float32)."""
@@ -258,8 +289,12 @@ class GistExtractor:
             integral = np.zeros((self.gist.n_filters, n_rows, self.width + 1), np.float32)
             return GistMaps(integral, self.gist.grid, blank=True)
         rows = np.matmul(self._row_weights, mag)  # (F, R, grid_cols)
-        f, r, n = rows.shape
-        integral = (rows.reshape(f * r, n) @ self._col_integral).reshape(f, r, -1)  # (F, R, W+1)
+        cum = np.zeros((*rows.shape[:2], rows.shape[2] + 1), dtype=np.float32)
+        np.cumsum(rows, axis=2, out=cum[:, :, 1:])
+        cum *= self._col_scale
+        lo = cum[:, :, self._col_index]
+        integral = lo + self._col_frac * (cum[:, :, self._col_index + 1] - lo)
+        integral -= integral[:, :, :1]  # integral from column 0
         return GistMaps(np.ascontiguousarray(integral), self.gist.grid, blank=False)
 
 
@@ -302,8 +337,7 @@ class GistMaps:
 
     def cell_edges(self, left: int, window_width: int) -> IntArray:
         """Integer column edges of the grid cells of a window whose left edge is ``left``."""
-        n = self.grid[0]
-        return left + np.round(np.arange(n + 1) * window_width / n).astype(np.int64)
+        return left + _cell_offsets(self.grid[0], window_width)
 
     def descriptor(self, left: int, window_width: int) -> FloatArray:
         """L2-normalised descriptor of one window.
@@ -318,13 +352,31 @@ class GistMaps:
         -------
         ndarray of float32, shape (n_filters * columns * rows,)
         """
-        edges = self.cell_edges(left, window_width)
-        if edges[0] < 0 or edges[-1] > self.width:
-            raise ValueError(f"window [{edges[0]}, {edges[-1]}) leaves the working image")
-        vals = self.integral[:, :, edges]  # (F, R, C + 1)
-        cells = np.diff(vals, axis=2) / np.diff(edges).astype(np.float32)
-        d = np.ascontiguousarray(cells.transpose(0, 2, 1)).reshape(-1)
-        return _normalise(d)
+        return self.descriptors(np.array([left]), window_width)[0]
+
+    def descriptors(self, lefts: IntArray, window_width: int) -> FloatArray:
+        """L2-normalised descriptors of several windows.
+
+        Parameters
+        ----------
+        lefts : ndarray of int, shape (n,)
+            Left edges in working-image pixels.
+        window_width : int
+
+        Returns
+        -------
+        ndarray of float32, shape (n, n_filters * columns * rows)
+            All zero for a blank image.
+        """
+        rel = _cell_offsets(self.grid[0], window_width)
+        edges = np.asarray(lefts, dtype=np.int64)[:, None] + rel[None, :]  # (n, C + 1)
+        if edges.min() < 0 or edges.max() > self.width:
+            raise ValueError(f"window edges {edges.min()}..{edges.max()} leave the working image")
+        vals = self.integral[:, :, edges]  # (F, R, n, C + 1)
+        cells = np.diff(vals, axis=3) * (1.0 / np.diff(rel)).astype(np.float32)
+        d = np.ascontiguousarray(cells.transpose(2, 0, 3, 1)).reshape(len(edges), -1)
+        norm = np.linalg.norm(d, axis=1, keepdims=True)
+        return np.where(norm > _EPS, d / np.maximum(norm, _EPS), 0.0).astype(np.float32)
 
     def similarity_curve(
         self, keyframe: FloatArray, lefts: IntArray, window_width: int
@@ -350,20 +402,29 @@ class GistMaps:
         rel = self.cell_edges(0, window_width)
         widths = np.diff(rel)
         f = self.integral.shape[0]
-        key = keyframe.reshape(f, n_cols, n_rows)
-        num = np.zeros(len(lefts), dtype=np.float64)
-        den = np.zeros(len(lefts), dtype=np.float64)
-        for c in range(n_cols):
-            means, energy = self._cell_means(int(widths[c]))
-            idx = lefts + rel[c]
-            num += (key[:, c, :].reshape(-1) @ means)[idx]
-            den += energy[idx]
+        # keys[c] = the keyframe's entries of grid column c, in the (filter, row) order of
+        # the integral image rows.
+        keys = keyframe.reshape(f, n_cols, n_rows).transpose(1, 0, 2).reshape(n_cols, -1)
+        idx = lefts[None, :] + rel[:-1, None]  # (C, n) left edge of each cell
+        if np.all(widths == widths[0]):
+            means, energy = self._cell_means(int(widths[0]))
+            q = keys @ means  # (C, W + 1 - w): each column's dot product at every position
+            num = np.take_along_axis(q, idx, axis=1).sum(axis=0, dtype=np.float64)
+            den = energy[idx].sum(axis=0, dtype=np.float64)
+        else:
+            num = np.zeros(len(lefts), dtype=np.float64)
+            den = np.zeros(len(lefts), dtype=np.float64)
+            for c in range(n_cols):
+                means, energy = self._cell_means(int(widths[c]))
+                num += (keys[c] @ means)[idx[c]]
+                den += energy[idx[c]]
         sim = num / np.sqrt(np.maximum(den, _EPS))
         return sim.astype(np.float32)
 
 
-def _normalise(d: FloatArray) -> FloatArray:
-    n = float(np.linalg.norm(d))
-    if not n > _EPS:
-        return np.zeros_like(d, dtype=np.float32)
-    return (d / np.float32(n)).astype(np.float32)
+@functools.lru_cache(maxsize=64)
+def _cell_offsets(n_cols: int, window_width: int) -> IntArray:
+    """Column edges of ``n_cols`` cells across a window, relative to its left edge."""
+    edges = np.round(np.arange(n_cols + 1) * window_width / n_cols).astype(np.int64)
+    edges.flags.writeable = False
+    return edges

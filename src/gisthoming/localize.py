@@ -45,6 +45,11 @@ class Localization:
         return float(top[1] - top[0])
 
 
+def local_window(path: PathModel, current: int, behind: int, ahead: int) -> tuple[int, int]:
+    """Segments ``[lo, hi)`` compared around segment ``current`` (clipped to the path)."""
+    return max(0, current - behind), min(path.n_segments, current + ahead + 1)
+
+
 def localize(
     descriptor: FloatArray, path: PathModel, current: int, behind: int = 1, ahead: int = 4
 ) -> Localization:
@@ -52,15 +57,16 @@ def localize(
 
     Parameters
     ----------
-    descriptor : ndarray, shape (D,)
+    descriptor : ndarray, shape (D,) or (n, D)
+        The current descriptor, or one per compared segment (n = size of the clipped window,
+        see :func:`local_window`).
     path : PathModel
     current : int
         The current segment.
     behind, ahead : int
         Extent of the local window.
     """
-    lo = max(0, current - behind)
-    hi = min(path.n_segments, current + ahead + 1)
+    lo, hi = local_window(path, current, behind, ahead)
     sims = reconstruction_similarity(descriptor, path.means[lo:hi], path.components[lo:hi])
     return Localization(lo + int(np.argmax(sims)), lo, sims)
 

@@ -61,12 +61,18 @@ def check_frame(image: object) -> NDArray[np.generic]:
 
 
 def crop_for(input_size: tuple[int, int], cfg: ImageConfig) -> Crop:
-    """The :class:`Crop` that maps a frame of ``input_size`` (width, height) to ``cfg``."""
+    """The :class:`Crop` that maps a frame of ``input_size`` (width, height) to ``cfg``.
+
+    The input band is rounded to whole pixels, so ``scale`` is the horizontal factor
+    ``cfg.width / band_width`` (the vertical one differs from it by under one pixel's worth).
+    """
     w, h = input_size
     scale = max(cfg.width / w, cfg.height / h)
-    x0 = (w * scale - cfg.width) / 2.0 / scale
-    y0 = (h * scale - cfg.height) * cfg.crop_center / scale
-    return Crop(scale=scale, x0=x0, y0=y0, input_size=input_size)
+    bw = min(w, max(1, round(cfg.width / scale)))
+    bh = min(h, max(1, round(cfg.height / scale)))
+    x0 = (w - bw) // 2
+    y0 = min(h - bh, max(0, round((h - bh) * cfg.crop_center)))
+    return Crop(scale=cfg.width / bw, x0=float(x0), y0=float(y0), input_size=input_size)
 
 
 def working_image(image: NDArray[np.generic], cfg: ImageConfig) -> tuple[FloatArray, Crop]:
@@ -87,37 +93,14 @@ def working_image(image: NDArray[np.generic], cfg: ImageConfig) -> tuple[FloatAr
     frame = check_frame(image)
     h, w = frame.shape[:2]
     crop = crop_for((w, h), cfg)
-    # Input pixel band that maps onto the working image (one pixel margin for interpolation).
-    r0 = max(0, int(np.floor(crop.y0)) - 1)
-    r1 = min(h, int(np.ceil(crop.y0 + cfg.height / crop.scale)) + 1)
-    c0 = max(0, int(np.floor(crop.x0)) - 1)
-    c1 = min(w, int(np.ceil(crop.x0 + cfg.width / crop.scale)) + 1)
-    band = frame[r0:r1, c0:c1]
-    if band.dtype != np.uint8 and band.dtype != np.float32:
-        band = band.astype(np.float32)
+    x0, y0 = int(crop.x0), int(crop.y0)
+    bw, bh = round(cfg.width / crop.scale), round(cfg.height / crop.scale)
+    bh = min(h - y0, max(1, round(cfg.height * bw / cfg.width)))
+    band = np.ascontiguousarray(frame[y0 : y0 + bh, x0 : x0 + bw]).astype(np.float32)
     if band.ndim == 3:
-        if band.shape[2] == 1:
-            band = band[:, :, 0]
-        else:
-            band = cv2.transform(np.ascontiguousarray(band[:, :, :3]), _MEAN3)
-    band = np.ascontiguousarray(band, dtype=np.float32)
-    # Affine map: working (u, v) <- input ((u / s) + x0 - c0, (v / s) + y0 - r0).
-    s = crop.scale
-    m = np.array([[s, 0.0, -(crop.x0 - c0) * s], [0.0, s, -(crop.y0 - r0) * s]])
-    interp = cv2.INTER_AREA if s < 0.7 else cv2.INTER_LINEAR
-    if interp == cv2.INTER_AREA:
-        # INTER_AREA is only available through resize; resize the band then shift.
-        full = cv2.resize(band, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
-        top = int(round((crop.y0 - r0) * s))
-        left = int(round((crop.x0 - c0) * s))
-        out = full[top : top + cfg.height, left : left + cfg.width]
-        if out.shape != (cfg.height, cfg.width):
-            out = cv2.resize(out, (cfg.width, cfg.height), interpolation=cv2.INTER_LINEAR)
-    else:
-        out = cv2.warpAffine(
-            band, m, (cfg.width, cfg.height), flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_REPLICATE,
-        )
+        band = cv2.transform(band[:, :, :3], _MEAN3) if band.shape[2] >= 3 else band[:, :, 0]
+    interp = cv2.INTER_AREA if crop.scale < 0.7 else cv2.INTER_LINEAR
+    out = cv2.resize(band, (cfg.width, cfg.height), interpolation=interp)
     if not np.isfinite(out).all():
         out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
     return np.ascontiguousarray(out, dtype=np.float32), crop

@@ -33,7 +33,7 @@ from gisthoming.config import Config, ControlConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, steer
 from gisthoming.gist import GistExtractor, GistMaps
 from gisthoming.heading import HeadingSearch, Window, path_windows, search_heading
-from gisthoming.localize import Localization, localize
+from gisthoming.localize import Localization, local_window, localize
 from gisthoming.preprocess import Crop, working_image
 from gisthoming.route import PathModel, Route
 
@@ -253,15 +253,14 @@ class Repeater:
         if maps.blank:
             locs = [Localization(i, i, np.zeros(1)) for i in before]
         else:
-            descriptors = []
-            for p, w in enumerate(windows):
-                shift = fused if rcfg.localize_at == "fused" else searches[p].offset
-                left = int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1]))
-                descriptors.append(maps.descriptor(left, w.width))
-            locs = [
-                localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
-                for d, path, i in zip(descriptors, paths, before, strict=True)
-            ]
+            for p, (path, w) in enumerate(zip(paths, windows, strict=True)):
+                i = before[p]
+                lo, hi = local_window(path, i, rcfg.window_behind, rcfg.window_ahead)
+                shift = np.full(hi - lo, fused if rcfg.localize_at == "fused" else searches[p].offset)
+                lefts = np.clip(w.left + np.round(shift).astype(np.int64),
+                                w.search_lefts[0], w.search_lefts[-1])
+                descriptors = maps.descriptors(lefts, w.width)
+                locs.append(localize(descriptors, path, i, rcfg.window_behind, rcfg.window_ahead))
             self.segments = [loc.segment for loc in locs]
             # 3. Heading against the keyframe of the segment each path is now in.
             if rcfg.refine_heading:

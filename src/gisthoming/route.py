@@ -75,8 +75,13 @@ class PathModel:
     contrast: FloatArray
 
     def __post_init__(self) -> None:
+        if self.keyframes.ndim != 2 or self.components.ndim != 3:
+            raise RouteError(
+                f"path arrays have the wrong dimensions: keyframes {self.keyframes.shape}, "
+                f"components {self.components.shape}"
+            )
         s, d = self.keyframes.shape
-        k = self.components.shape[1] if self.components.ndim == 3 else -1
+        k = self.components.shape[1]
         expected: dict[str, tuple[int, ...]] = {
             "means": (s, d),
             "components": (s, k, d),
@@ -92,6 +97,8 @@ class PathModel:
                 raise RouteError(
                     f"path array {name} has shape {getattr(self, name).shape}, expected {shape}"
                 )
+        if (self.frame_counts < 1).any() or (np.diff(self.start_frames) < 1).any():
+            raise RouteError("segment frame counts must be >= 1 and start frames increasing")
 
     @property
     def n_segments(self) -> int:

@@ -1,0 +1,190 @@
+"""The configuration: the thesis's defaults (Table 4.1), validation, round trips, errors."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import pytest
+
+from gisthoming.config import (
+    Config,
+    ControlConfig,
+    GistConfig,
+    ImageConfig,
+    RepeatConfig,
+    TeachConfig,
+)
+from gisthoming.errors import ConfigError, GisthomingError
+
+# ``gist.stride`` is one int or (rows, columns), depending on the version: bad values for both.
+if isinstance(GistConfig().stride, tuple):
+    BAD_STRIDES: list[Any] = [(0, 4), (4, 17), (4,)]
+else:
+    BAD_STRIDES = [0, 17]
+
+
+def test_defaults_are_table_4_1() -> None:
+    c = Config()
+    assert (c.image.width, c.image.height) == (600, 200)
+    assert c.gist.grid == (6, 4)
+    assert c.gist.n_filters == 20
+    assert c.gist.orientations == (8, 8, 4)
+    assert c.gist.n_cells == 24
+    assert c.gist.size == 480
+    assert c.teach.n_components == 2
+    assert c.teach.threshold_rad == 0.1
+    assert c.teach.window == (300, 200)
+    assert c.teach.n_paths == 3
+    # Localization window [i - 1, i + 4]: 1 behind, 4 ahead.
+    assert (c.repeat.window_behind, c.repeat.window_ahead) == (1, 4)
+    assert c.repeat.fusion == "weighted_mean"
+    assert c.validate() is c
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("image.width", 10),
+        ("image.width", 600.5),
+        ("image.height", 0),
+        ("image.crop_center", 1.5),
+        ("image.crop_center", -0.1),
+        ("gist.orientations", ()),
+        ("gist.orientations", (8, 0)),
+        ("gist.grid", (0, 4)),
+        ("gist.grid", (6,)),
+        ("gist.prefilter_fc", 0.0),
+        ("gist.boundary", -1),
+        ("gist.mode", "slow"),
+        *[("gist.stride", v) for v in BAD_STRIDES],
+        ("gist.support_threshold", 1.0),
+        ("gist.support_threshold", -0.5),
+        ("teach.window", (700, 200)),
+        ("teach.window", (300, 201)),
+        ("teach.window", (4, 200)),
+        ("teach.path_offsets", ()),
+        ("teach.path_offsets", (-151, 0)),
+        ("teach.threshold_rad", 0.0),
+        ("teach.threshold_rad", 1.6),
+        ("teach.threshold_rad", float("nan")),
+        ("teach.n_components", -1),
+        ("teach.storage", "float64"),
+        ("repeat.window_behind", -1),
+        ("repeat.window_ahead", -2),
+        ("repeat.max_shift_px", -1),
+        ("repeat.fusion", "mean"),
+        ("repeat.finish_segments", -1),
+        ("repeat.finish_rule", "most"),
+        ("repeat.localize_at", "centre"),
+        ("control.gain", -1.0),
+        ("control.max_angular", 0.0),
+        ("control.hfov_deg", 0.5),
+        ("control.hfov_deg", 400.0),
+    ],
+)
+def test_validate_rejects_bad_values(key: str, value: Any) -> None:
+    with pytest.raises(ConfigError) as info:
+        Config().replace(**{key: value})
+    assert key in str(info.value), str(info.value)
+    assert isinstance(info.value, GisthomingError) and isinstance(info.value, ValueError)
+    # The same value in a section built directly is rejected by validate().
+    section, _, name = key.partition(".")
+    kinds = {"image": ImageConfig, "gist": GistConfig, "teach": TeachConfig,
+             "repeat": RepeatConfig, "control": ControlConfig}
+    cfg = Config(**{section: kinds[section](**{name: value})})
+    with pytest.raises(ConfigError):
+        cfg.validate()
+
+
+@pytest.mark.parametrize(
+    "key", ["image.width", "gist.stride", "teach.threshold_rad", "control.gain"]
+)
+def test_validate_rejects_none(key: str) -> None:
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        Config().replace(**{key: None})
+
+
+@pytest.mark.parametrize("key", ["control.gain", "control.max_angular"])
+def test_validate_rejects_nan(key: str) -> None:
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        Config().replace(**{key: float("nan")})
+
+
+def test_round_trip() -> None:
+    c = Config()
+    assert Config.from_dict(c.to_dict()) == c
+    assert Config.from_dict(json.loads(json.dumps(c.to_dict()))) == c
+    custom = Config().replace(
+        **{
+            "image.width": 640,
+            "gist.grid": [4, 2],
+            "gist.orientations": [4, 4],
+            "gist.mode": "exact",
+            "teach.path_offsets": [-100, 0, 50, 100],
+            "teach.threshold_rad": 0.2,
+            "repeat.max_shift_px": 80,
+            "repeat.fusion": "weighted_median",
+            "control.gain": 0.5,
+        }
+    )
+    assert custom.gist.grid == (4, 2) and isinstance(custom.gist.grid, tuple)
+    assert custom.teach.path_offsets == (-100, 0, 50, 100)
+    assert custom.gist.size == 8 * 8
+    again = Config.from_dict(json.loads(json.dumps(custom.to_dict())))
+    assert again == custom
+    assert again.to_dict() == custom.to_dict()
+
+
+def test_to_dict_is_json_ready() -> None:
+    d = Config().to_dict()
+    assert set(d) == {"image", "gist", "teach", "repeat", "control"}
+    assert d["teach"]["threshold_rad"] == 0.1
+    json.dumps(d, allow_nan=False)
+
+
+def test_from_dict_partial() -> None:
+    c = Config.from_dict({"teach": {"threshold_rad": 0.2}, "control": {}})
+    assert c.teach.threshold_rad == 0.2
+    assert c.teach.window == (300, 200)
+    assert c.image == ImageConfig() and c.control == ControlConfig()
+    assert Config.from_dict({}) == Config()
+
+
+def test_replace() -> None:
+    base = Config()
+    c = base.replace(**{"teach.threshold_rad": 0.2})
+    assert c.teach.threshold_rad == 0.2
+    assert base.teach.threshold_rad == 0.1  # frozen, not changed in place
+    assert c.image == base.image and c.gist == base.gist and c.repeat == base.repeat
+    two = base.replace(**{"repeat.window_ahead": 6, "control.max_angular": 1.0})
+    assert two.repeat.window_ahead == 6 and two.control.max_angular == 1.0
+    assert base.replace() == base
+
+
+@pytest.mark.parametrize(
+    "key", ["teach.threshold", "nosuch.width", "threshold_rad", "image.", ".width", "gist.size"]
+)
+def test_replace_unknown_key(key: str) -> None:
+    with pytest.raises(ConfigError, match="unknown"):
+        Config().replace(**{key: 1})
+
+
+def test_from_dict_unknown() -> None:
+    with pytest.raises(ConfigError, match=r"teach\.foo"):
+        Config.from_dict({"teach": {"foo": 1}})
+    with pytest.raises(ConfigError, match="nosuch"):
+        Config.from_dict({"nosuch": {}})
+    with pytest.raises(ConfigError, match="mapping"):
+        Config.from_dict({"teach": [1, 2]})
+
+
+def test_from_dict_validates() -> None:
+    with pytest.raises(ConfigError, match=r"teach\.threshold_rad"):
+        Config.from_dict({"teach": {"threshold_rad": 2.0}})
+
+
+def test_frozen() -> None:
+    c = Config()
+    with pytest.raises(AttributeError):
+        c.teach.threshold_rad = 0.3  # type: ignore[misc]

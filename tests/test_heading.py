@@ -1,0 +1,151 @@
+"""Heading by window search: known shifts of real and rendered photos, flat curves, edges.
+
+Sign convention under test: content at column u of the taught image that appears at u + s in
+the current image gives offset +s (the taught view lies to the right: turn right).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from gisthoming.config import GistConfig, ImageConfig
+from gisthoming.gist import GistExtractor, GistMaps
+from gisthoming.heading import path_windows, search_heading
+from gisthoming.preprocess import working_image
+from gisthoming.repeat import Repeater
+from gisthoming.synthetic import CorridorWorld, render
+from gisthoming.teach import teach
+
+SHIFTS = (-40, -15, 0, 10, 25, 40)
+CROP_W, CROP_H = 640, 240
+TOL_PX = 2.0
+
+
+def _check_shifts(photo: np.ndarray, x0: int, y0: int) -> None:
+    """Teach one frame from a crop at x0 and repeat on crops shifted by every s in SHIFTS."""
+    crop1 = photo[y0 : y0 + CROP_H, x0 : x0 + CROP_W]
+    route = teach([crop1])
+    assert route.segments == (1, 1, 1)
+    errors = []
+    for s in SHIFTS:
+        crop2 = photo[y0 : y0 + CROP_H, x0 - s : x0 - s + CROP_W]
+        assert crop2.shape == crop1.shape
+        result = Repeater(route).step(crop2)
+        for p, path in enumerate(result.paths):
+            if abs(path.offset_px - s) > TOL_PX:
+                errors.append(f"shift {s}: path {p} offset {path.offset_px:.2f}")
+            assert not path.search.at_edge
+        if abs(result.heading_px - s) > TOL_PX:
+            errors.append(f"shift {s}: fused heading {result.heading_px:.2f}")
+        assert np.sign(result.heading_rad) == np.sign(s) or s == 0
+    assert not errors, "; ".join(errors)
+
+
+@pytest.mark.parametrize("index", [0, 37, 100])
+def test_known_shift_stromovka(index: int, shared_dir: Callable[..., Path]) -> None:
+    folder = shared_dir("datasets", "stromovka", "autumn")
+    files = sorted(folder.glob("*.jpg"))
+    assert len(files) > index
+    photo = cv2.imread(str(files[index]))
+    assert photo is not None and photo.shape == (384, 1024, 3)
+    _check_shifts(photo, x0=192, y0=72)
+
+
+def test_known_shift_winter(shared_dir: Callable[..., Path]) -> None:
+    folder = shared_dir("datasets", "stromovka", "winter")
+    photo = cv2.imread(str(sorted(folder.glob("*.jpg"))[50]))
+    assert photo is not None
+    _check_shifts(photo, x0=200, y0=100)
+
+
+@pytest.mark.parametrize(("x", "yaw"), [(1.0, 0.0), (2.5, 0.1)])
+def test_known_shift_synthetic(x: float, yaw: float) -> None:
+    corridor = CorridorWorld(length_m=4.0).build()
+    photo = render(corridor, x, 0.0, yaw, width=1024, height=384, hfov_deg=90.0)
+    _check_shifts(photo, x0=192, y0=72)
+
+
+def test_offsets_scale_to_input_pixels() -> None:
+    """Offsets are reported in input pixels whatever the input resolution."""
+    corridor = CorridorWorld(length_m=4.0).build()
+    photo = render(corridor, 1.5, 0.0, 0.0, width=2048, height=768, hfov_deg=90.0)
+    x0, y0, w, h = 384, 144, 1280, 480  # the 640x240 protocol at twice the resolution
+    route = teach([photo[y0 : y0 + h, x0 : x0 + w]])
+    result = Repeater(route).step(photo[y0 : y0 + h, x0 - 60 : x0 - 60 + w])
+    assert result.heading_px == pytest.approx(60.0, abs=2 * TOL_PX)
+
+
+@pytest.fixture(scope="module")
+def extractor() -> GistExtractor:
+    return GistExtractor(ImageConfig(), GistConfig(), 200)
+
+
+@pytest.fixture(scope="module")
+def textured_maps(extractor: GistExtractor) -> GistMaps:
+    corridor = CorridorWorld(length_m=4.0).build()
+    frame = render(corridor, 1.2, 0.0, 0.0, width=640, height=480)
+    return extractor.maps(working_image(frame, ImageConfig())[0])
+
+
+def test_flat_curve_on_blank_maps(extractor: GistExtractor) -> None:
+    maps = extractor.maps(np.zeros((200, 600), np.float32))
+    assert maps.blank
+    window = path_windows(600, 300, (0,), None)[0]
+    key = np.full(480, 1 / np.sqrt(480), dtype=np.float32)
+    result = search_heading(maps, key, window)
+    assert result.weight == 0.0 and result.offset == 0.0 and not result.at_edge
+    np.testing.assert_array_equal(result.offsets, np.arange(-150, 151))
+
+
+def test_flat_curve_on_uniform_texture() -> None:
+    """Maps whose every window is the same (responses constant along x): weight 0, offset 0."""
+    f, r, w = 20, 4, 600
+    levels = np.arange(1, f * r + 1, dtype=np.float32).reshape(f, r, 1)
+    integral = levels * np.arange(w + 1, dtype=np.float32)[None, None, :]
+    maps = GistMaps(integral, (6, 4), blank=False)
+    window = path_windows(600, 300, (-75,), 40)[0]
+    key = maps.descriptor(100, 300)
+    result = search_heading(maps, key, window)
+    assert result.similarity.max() == pytest.approx(1.0, abs=1e-6)
+    assert np.ptp(result.similarity) == 0.0
+    assert result.weight == 0.0 and result.offset == 0.0 and not result.at_edge
+
+
+def test_at_edge(textured_maps: GistMaps) -> None:
+    window = path_windows(600, 300, (0,), None)[0]
+    assert window.left == 150
+    last = search_heading(textured_maps, textured_maps.descriptor(300, 300), window)
+    assert last.at_edge and last.offset == 150.0 and last.weight > 0
+    first = search_heading(textured_maps, textured_maps.descriptor(0, 300), window)
+    assert first.at_edge and first.offset == -150.0
+    inside = search_heading(textured_maps, textured_maps.descriptor(170, 300), window)
+    assert not inside.at_edge and inside.offset == pytest.approx(20.0, abs=0.5)
+    assert inside.peak == pytest.approx(1.0, abs=1e-5)
+
+
+def test_at_edge_with_max_shift(textured_maps: GistMaps) -> None:
+    window = path_windows(600, 300, (0,), 20)[0]
+    np.testing.assert_array_equal(window.offsets, np.arange(-20, 21))
+    right = search_heading(textured_maps, textured_maps.descriptor(170, 300), window)
+    assert right.at_edge and right.offset == 20.0
+    left = search_heading(textured_maps, textured_maps.descriptor(130, 300), window)
+    assert left.at_edge and left.offset == -20.0
+    within = search_heading(textured_maps, textured_maps.descriptor(160, 300), window)
+    assert not within.at_edge and within.offset == pytest.approx(10.0, abs=0.5)
+
+
+def test_path_windows() -> None:
+    windows = path_windows(600, 300, (-75, 0, 75), None)
+    assert [w.left for w in windows] == [75, 150, 225]
+    for w in windows:
+        assert w.width == 300
+        assert w.search_lefts[0] == 0 and w.search_lefts[-1] == 300
+        assert w.offsets[w.left] == 0
+    clipped = path_windows(600, 300, (-75, 75), 100)
+    assert clipped[0].search_lefts[0] == 0 and clipped[0].search_lefts[-1] == 175
+    assert clipped[1].search_lefts[0] == 125 and clipped[1].search_lefts[-1] == 300

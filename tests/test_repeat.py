@@ -1,0 +1,351 @@
+"""Repeating a route: progress, heading vs ground truth, control, blank frames, fusion rules."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from gisthoming.config import ControlConfig, RepeatConfig
+from gisthoming.control import heading_angle, steer
+from gisthoming.repeat import Repeater, RepeatResult, fuse_headings
+from gisthoming.route import Route
+from gisthoming.synthetic import SyntheticRun
+from gisthoming.teach import teach
+
+F_PX = (320 / 2) / math.tan(math.radians(30))  # focal length of the 320-px, 60-degree camera
+
+
+@pytest.fixture(scope="module")
+def route(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> Route:
+    return teach(synthetic_runs[0].frames)
+
+
+def _run(route: Route, frames: list[np.ndarray], **kwargs: object) -> list[RepeatResult]:
+    repeater = Repeater(route, **kwargs)  # type: ignore[arg-type]
+    return [repeater.step(f) for f in frames]
+
+
+@pytest.fixture(scope="module")
+def on_teach(route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+             ) -> list[RepeatResult]:
+    return _run(route, synthetic_runs[0].frames)
+
+
+@pytest.fixture(scope="module")
+def on_repeat(route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+              ) -> list[RepeatResult]:
+    return _run(route, synthetic_runs[1].frames)
+
+
+def _segments(results: list[RepeatResult], p: int) -> np.ndarray:
+    return np.array([r.paths[p].segment for r in results])
+
+
+def _assert_finite(result: RepeatResult) -> None:
+    values = [result.heading_px, result.heading_rad, result.progress, result.confidence,
+              result.command.linear, result.command.angular]
+    for p in result.paths:
+        values += [p.offset_px, p.confidence, p.progress, p.search.weight, p.search.peak]
+        assert np.isfinite(p.search.similarity).all()
+        assert np.isfinite(p.localization.similarity).all()
+    assert np.isfinite(values).all(), values
+
+
+def test_repeat_on_teach_frames(route: Route, on_teach: list[RepeatResult]) -> None:
+    assert len(on_teach) == route.n_frames
+    for p, path in enumerate(route.paths):
+        segs = _segments(on_teach, p)
+        assert segs[0] == 0
+        assert np.diff(segs).min() >= -1, f"path {p} goes back: {segs.tolist()}"
+        assert segs[-1] >= path.n_segments - 1 - 2
+        assert ((segs >= 0) & (segs < path.n_segments)).all()
+    assert on_teach[-1].finished
+    heading = np.array([r.heading_px for r in on_teach])
+    assert np.median(np.abs(heading)) < 3.0
+    for r in on_teach:
+        _assert_finite(r)
+        assert 0.0 <= r.progress <= 1.0 and 0.0 <= r.confidence <= 1.0
+
+
+def test_progress_increases_on_teach_frames(on_teach: list[RepeatResult]) -> None:
+    progress = np.array([r.progress for r in on_teach])
+    assert progress[0] == 0.0
+    assert progress[-1] >= 0.95
+    assert np.corrcoef(progress, np.arange(len(progress)))[0, 1] > 0.95
+
+
+def test_repeat_run_finishes(route: Route, on_repeat: list[RepeatResult]) -> None:
+    finished = [r.finished for r in on_repeat]
+    assert finished[-1]
+    first = finished.index(True)
+    assert first > len(on_repeat) // 2  # not finished before having driven most of it
+    assert all(finished[first:])  # latched
+    for r in on_repeat:
+        _assert_finite(r)
+        assert not r.blank
+        assert 0.0 <= r.progress <= 1.0 and 0.0 <= r.confidence <= 1.0
+        assert len(r.paths) == route.n_paths
+
+
+def test_heading_follows_ground_truth_yaw(
+    on_repeat: list[RepeatResult], synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    run = synthetic_runs[1]
+    truth = F_PX * np.tan(run.yaw)  # positive yaw = left = scene shifted right
+    heading = np.array([r.heading_px for r in on_repeat])
+    assert np.corrcoef(heading, truth)[0, 1] > 0.9
+    slope = np.polyfit(truth, heading, 1)[0]
+    assert slope > 0.5  # the correct sign, and roughly the right size
+    # Where the yaw is large the sign is right on every frame (the lateral offset of the run
+    # adds a small bias near zero yaw).
+    big = np.abs(truth) > 20
+    assert big.sum() > 10
+    assert (np.sign(heading[big]) == np.sign(truth[big])).all()
+
+
+def test_angular_velocity_opposes_heading(on_repeat: list[RepeatResult]) -> None:
+    control = ControlConfig()
+    checked = 0
+    for r in on_repeat:
+        assert r.heading_rad == pytest.approx(heading_angle(r.heading_px, 320, control))
+        if r.finished:
+            assert r.command.linear == 0.0 and r.command.angular == 0.0
+            continue
+        assert r.command.linear == pytest.approx(control.forward_speed)
+        assert abs(r.command.angular) <= control.max_angular
+        if abs(r.heading_px) > 1.0:
+            assert np.sign(r.command.angular) == -np.sign(r.heading_px)
+            checked += 1
+    assert checked > 20
+
+
+def test_angular_velocity_is_clipped(
+    route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    control = ControlConfig(gain=2.0, max_angular=0.1)
+    results = _run(route, synthetic_runs[1].frames[:40], control=control)
+    angular = np.array([r.command.angular for r in results if not r.finished])
+    assert np.abs(angular).max() == pytest.approx(0.1)
+    assert (np.abs(angular) <= 0.1 + 1e-12).all()
+    clipped = 0
+    for r in results:
+        want = -2.0 * r.heading_rad
+        if abs(want) > 0.1:
+            assert r.command.angular == pytest.approx(math.copysign(0.1, want))
+            clipped += 1
+        else:
+            assert r.command.angular == pytest.approx(want)
+    assert clipped > 5
+
+
+def test_steer() -> None:
+    cfg = ControlConfig(gain=1.0, max_angular=0.5, forward_speed=0.2)
+    assert steer(0.1, cfg).angular == pytest.approx(-0.1)
+    assert steer(-0.1, cfg).angular == pytest.approx(0.1)
+    assert steer(3.0, cfg).angular == -0.5
+    assert steer(-3.0, cfg).angular == 0.5
+    assert steer(0.1, cfg).linear == 0.2
+    stop = steer(0.3, cfg, stop=True)
+    assert stop.linear == 0.0 and stop.angular == 0.0
+    assert heading_angle(320.0, 320, ControlConfig(hfov_deg=60.0)) == pytest.approx(math.pi / 3)
+
+
+def test_black_frame_mid_run(
+    route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    frames = synthetic_runs[1].frames
+    repeater = Repeater(route)
+    before = [repeater.step(f) for f in frames[:30]]
+    segments = list(repeater.segments)
+    assert segments == [p.segment for p in before[-1].paths]
+    black = repeater.step(np.zeros_like(frames[0]))
+    assert black.blank and black.confidence == 0.0
+    assert black.heading_px == 0.0 and black.command.angular == 0.0
+    assert [p.segment for p in black.paths] == segments
+    assert repeater.segments == segments
+    assert black.frame == 30
+    _assert_finite(black)
+    json.dumps(black.to_dict(curves=True), allow_nan=False)
+    grey = repeater.step(np.full_like(frames[0], 100))
+    assert grey.blank and grey.confidence == 0.0 and repeater.segments == segments
+    # It carries on afterwards.
+    after = [repeater.step(f) for f in frames[30:45]]
+    assert not any(r.blank for r in after)
+    assert max(r.segment for r in after) > black.segment
+    assert after[-1].confidence > 0
+
+
+def test_reset(route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
+    frames = synthetic_runs[0].frames
+    repeater = Repeater(route)
+    for f in frames[:20]:
+        repeater.step(f)
+    repeater.reset()
+    assert repeater.segments == [0] * route.n_paths and repeater.frame == 0
+    repeater.reset(10**6)
+    assert repeater.segments == [p.n_segments - 1 for p in route.paths]
+    late = Repeater(route, start_segment=5)
+    assert late.segments == [5] * route.n_paths
+
+
+@pytest.mark.parametrize(
+    "repeat",
+    [
+        RepeatConfig(localize_at="path"),
+        RepeatConfig(refine_heading=False),
+        RepeatConfig(localize_at="path", refine_heading=False),
+        RepeatConfig(fusion="weighted_median"),
+        RepeatConfig(fusion="centre", finish_rule="majority"),
+    ],
+    ids=["path", "thesis-order", "path+thesis-order", "median", "centre"],
+)
+def test_config_options_run(
+    repeat: RepeatConfig, route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    run = synthetic_runs[1]
+    results = _run(route, run.frames, repeat=repeat)
+    assert results[-1].finished
+    for r in results:
+        _assert_finite(r)
+    heading = np.array([r.heading_px for r in results])
+    truth = F_PX * np.tan(run.yaw)
+    assert np.corrcoef(heading, truth)[0, 1] > 0.9
+    if not repeat.refine_heading:
+        # Algorithm 2's order: the heading comes from the segment before localization.
+        for prev, cur in itertools.pairwise(results):
+            assert [p.heading_segment for p in cur.paths] == [p.segment for p in prev.paths]
+    else:
+        for r in results:
+            assert [p.heading_segment for p in r.paths] == [p.segment for p in r.paths]
+
+
+def test_to_dict(on_repeat: list[RepeatResult]) -> None:
+    r = on_repeat[10]
+    d = r.to_dict()
+    for key in ("frame", "segment", "progress", "heading_px", "angular_velocity", "confidence",
+                "finished", "paths"):
+        assert key in d
+    assert d["frame"] == 10 and d["segment"] == r.segment
+    assert d["heading_px"] == pytest.approx(r.heading_px, abs=1e-3)
+    assert d["angular_velocity"] == pytest.approx(r.command.angular, abs=1e-6)
+    assert len(d["paths"]) == 3 and d["paths"][1]["segment"] == r.paths[1].segment
+    text = json.dumps(d, allow_nan=False)
+    assert json.loads(text) == d
+    curves = on_repeat[-1].to_dict(curves=True)
+    json.dumps(curves, allow_nan=False)
+    assert len(curves["paths"][0]["similarity"]) == len(curves["paths"][0]["offsets_px"]) > 1
+
+
+def test_fused_segment_is_median(on_repeat: list[RepeatResult]) -> None:
+    for r in on_repeat:
+        segs = sorted(p.segment for p in r.paths)
+        assert r.segment == segs[1]
+        assert r.progress == pytest.approx(np.mean([p.progress for p in r.paths]))
+
+
+# --- fusion rules on hand-made numbers -------------------------------------------------------
+
+
+def _fuse(offsets, weights, at_edge, rule):  # type: ignore[no-untyped-def]
+    return fuse_headings(
+        np.asarray(offsets, float), np.asarray(weights, float), np.asarray(at_edge, bool), rule
+    )
+
+
+def test_weighted_mean_is_thesis_formula() -> None:
+    offsets, weights = [1.0, 2.0, 10.0], [1.0, 1.0, 2.0]
+    want = sum(o * w for o, w in zip(offsets, weights, strict=True)) / sum(weights)
+    assert _fuse(offsets, weights, [False] * 3, "weighted_mean") == pytest.approx(want)
+    assert want == pytest.approx(5.75)
+    # at_edge does not matter for the thesis's rule.
+    assert _fuse(offsets, weights, [True, False, True], "weighted_mean") == pytest.approx(5.75)
+    # Negative weights count as zero; all-zero weights give zero.
+    assert _fuse([4.0, -8.0], [1.0, -1.0], [False, False], "weighted_mean") == pytest.approx(4.0)
+    assert _fuse([4.0, -8.0], [0.0, 0.0], [False, False], "weighted_mean") == 0.0
+
+
+def test_weighted_median_ignores_edge_paths() -> None:
+    offsets, weights = [-30.0, 2.0, 3.0, 4.0], [5.0, 1.0, 1.0, 1.0]
+    assert _fuse(offsets, weights, [True, False, False, False], "weighted_median") == 3.0
+    # Without the edge flag the heavy path wins the weighted median.
+    assert _fuse(offsets, weights, [False] * 4, "weighted_median") == -30.0
+    # All at the edge: nobody is ignored.
+    assert _fuse(offsets, weights, [True] * 4, "weighted_median") == -30.0
+    # A heavy path pulls the median but not the mean beyond the others.
+    assert _fuse([0.0, 1.0, 5.0], [1.0, 1.0, 10.0], [False] * 3, "weighted_median") == 5.0
+    assert _fuse([0.0, 1.0, 5.0], [3.0, 1.0, 1.0], [False] * 3, "weighted_median") == 0.0
+    # Zero weights: the plain median of the kept paths.
+    assert _fuse([1.0, 2.0, 9.0], [0.0, 0.0, 0.0], [False] * 3, "weighted_median") == 2.0
+
+
+def test_centre_rule() -> None:
+    assert _fuse([1.0, 2.0, 3.0], [9.0, 0.0, 9.0], [False, True, False], "centre") == 2.0
+    assert _fuse([1.0, 2.0, 3.0, 4.0, 5.0], [1.0] * 5, [False] * 5, "centre") == 3.0
+    assert _fuse([7.0], [0.0], [False], "centre") == 7.0
+
+
+# --- real corridor data --------------------------------------------------------------------
+
+
+def _corridor(shared_dir: Callable[..., Path], name: str) -> list[np.ndarray]:
+    folder = shared_dir("datasets", "corridor", name)
+    frames = [cv2.imread(str(p)) for p in sorted(folder.glob("*.jpg"))]
+    assert len(frames) == 111 and all(f is not None for f in frames)
+    return frames
+
+
+@pytest.fixture(scope="module")
+def corridor_route(shared_dir: Callable[..., Path]) -> Route:
+    return teach(_corridor(shared_dir, "ref"))
+
+
+@pytest.fixture(scope="module")
+def corridor_on_ref(corridor_route: Route, shared_dir: Callable[..., Path]
+                    ) -> list[RepeatResult]:
+    return _run(corridor_route, _corridor(shared_dir, "ref"))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src bug: repeating the taught corridor frames themselves localizes some paths one "
+    "segment BACK (e.g. path 0 at frame 53: 52 -> 51), because the localization window is "
+    "placed at the heading measured against the previous keyframe",
+)
+def test_corridor_ref_on_ref_is_monotonic(
+    corridor_route: Route, corridor_on_ref: list[RepeatResult]
+) -> None:
+    for p in range(corridor_route.n_paths):
+        segs = _segments(corridor_on_ref, p)
+        assert (np.diff(segs) >= 0).all(), f"path {p}: {segs.tolist()}"
+
+
+def test_corridor_ref_on_ref(corridor_route: Route, corridor_on_ref: list[RepeatResult]) -> None:
+    for p, path in enumerate(corridor_route.paths):
+        segs = _segments(corridor_on_ref, p)
+        assert np.diff(segs).min() >= -1, f"path {p}: {segs.tolist()}"
+        assert segs.max() == path.n_segments - 1
+        assert segs[-1] >= path.n_segments - 2
+    assert corridor_on_ref[-1].finished
+    for r in corridor_on_ref:
+        _assert_finite(r)
+
+
+def test_corridor_query(corridor_route: Route, shared_dir: Callable[..., Path]) -> None:
+    results = _run(corridor_route, _corridor(shared_dir, "query"))
+    for r in results:
+        _assert_finite(r)
+        assert 0.0 <= r.progress <= 1.0
+        assert 0.0 <= r.confidence <= 1.0
+    final = results[-1]
+    print(
+        f"corridor query: final progress {final.progress:.3f}, max "
+        f"{max(r.progress for r in results):.3f}, finished {final.finished}, "
+        f"segments {[p.segment for p in final.paths]} of {list(corridor_route.segments)}"
+    )

@@ -1,0 +1,232 @@
+"""Teaching: keyframe selection (the greedy angle rule), blank frames, paths, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from gisthoming.config import Config, TeachConfig
+from gisthoming.errors import ConfigError, FrameError, RouteError
+from gisthoming.gist import GistExtractor
+from gisthoming.preprocess import working_image
+from gisthoming.synthetic import CorridorWorld, SyntheticRun, render
+from gisthoming.teach import Teacher, descriptor_angle, teach
+
+
+def _blocks(scenes: Sequence[np.ndarray], lengths: Sequence[int], noise: float, seed: int = 0
+            ) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    frames = []
+    for scene, n in zip(scenes, lengths, strict=True):
+        for _ in range(n):
+            if noise > 0:
+                noisy = scene.astype(np.float32) + rng.normal(0, noise, scene.shape)
+                frames.append(np.clip(noisy, 0, 255).round().astype(np.uint8))
+            else:
+                frames.append(scene.copy())
+    return frames
+
+
+def _assert_one_segment_per_block(route_paths: Sequence, lengths: Sequence[int]) -> None:
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    for p, path in enumerate(route_paths):
+        assert path.n_segments == len(lengths), f"path {p}: {path.frame_counts.tolist()}"
+        np.testing.assert_array_equal(path.frame_counts, lengths)
+        np.testing.assert_array_equal(path.start_frames, starts)
+
+
+@pytest.fixture(scope="module")
+def synthetic_scenes() -> list[np.ndarray]:
+    corridor = CorridorWorld(length_m=4.0).build()
+    other = CorridorWorld(length_m=4.0, seed=3).build()
+    return [
+        render(corridor, 0.6, 0.0, 0.0),
+        render(corridor, 2.5, 0.0, 0.3),
+        render(other, 1.0, 0.2, -0.2),
+        render(corridor, 4.5, -0.3, 0.0),
+    ]
+
+
+def test_blocks_of_identical_synthetic_frames(synthetic_scenes: list[np.ndarray]) -> None:
+    lengths = (3, 5, 1, 4)
+    route = teach(_blocks(synthetic_scenes, lengths, noise=0.0))
+    assert route.n_frames == sum(lengths)
+    _assert_one_segment_per_block(route.paths, lengths)
+
+
+def test_blocks_of_noisy_synthetic_frames(synthetic_scenes: list[np.ndarray]) -> None:
+    # Scenes may come back (A B A C): only the current keyframe matters.
+    scenes = [synthetic_scenes[0], synthetic_scenes[1], synthetic_scenes[0], synthetic_scenes[2]]
+    lengths = (4, 2, 6, 3)
+    route = teach(_blocks(scenes, lengths, noise=1.0, seed=1))
+    _assert_one_segment_per_block(route.paths, lengths)
+    # Noisy copies give eigensegments with real components; one-frame segments would not.
+    for path in route.paths:
+        assert (path.eigenvalues[:, 0] > 0).all()
+
+
+def test_blocks_of_real_photos(shared_dir: Callable[..., Path]) -> None:
+    images = shared_dir("reference", "lmgist", "images")
+    autumn = shared_dir("datasets", "stromovka", "autumn")
+    corridor = shared_dir("datasets", "corridor", "ref")
+    scenes = [
+        cv2.imread(str(images / "camera.png"), cv2.IMREAD_UNCHANGED),
+        cv2.imread(str(sorted(autumn.glob("*.jpg"))[10])),
+        cv2.imread(str(sorted(corridor.glob("*.jpg"))[40])),
+        cv2.imread(str(images / "coffee.png")),  # colour read of a grey file: same grey
+        cv2.imread(str(sorted(autumn.glob("*.jpg"))[80])),
+    ]
+    assert all(s is not None for s in scenes)
+    lengths = (2, 3, 4, 1, 3)
+    route = teach(_blocks(scenes, lengths, noise=0.0))
+    _assert_one_segment_per_block(route.paths, lengths)
+    assert route.metadata["frames_of_other_size"] == sum(lengths) - lengths[0] - lengths[3]
+
+
+def test_blank_frames_are_skipped(synthetic_scenes: list[np.ndarray]) -> None:
+    black = np.zeros_like(synthetic_scenes[0])
+    grey = np.full_like(synthetic_scenes[0], 128)
+    a, b = synthetic_scenes[0], synthetic_scenes[1]
+    frames = [black, a, a, black, grey, a, b, black, b]
+    teacher = Teacher()
+    steps = [teacher.add(f) for f in frames]
+    assert [s.blank for s in steps] == [True, False, False, True, True, False, False, True, False]
+    assert all(not any(s.new_segment) for s in steps if s.blank)
+    assert steps[1].new_segment == (True, True, True)
+    assert steps[2].new_segment == (False, False, False)
+    assert steps[6].new_segment == (True, True, True)
+    route = teacher.finish()
+    assert route.metadata["blank_frames_skipped"] == 4
+    assert route.n_frames == 5
+    _assert_one_segment_per_block(route.paths, (3, 2))
+
+
+@pytest.mark.parametrize("value", [0, 255])
+def test_only_blank_frames_raise(value: int) -> None:
+    frames = [np.full((120, 160, 3), value, dtype=np.uint8)] * 3
+    with pytest.raises(RouteError, match="blank"):
+        teach(frames)
+
+
+def test_no_frames_raise() -> None:
+    with pytest.raises(RouteError):
+        teach([])
+
+
+def test_bad_frame_raises_frame_error() -> None:
+    teacher = Teacher()
+    with pytest.raises(FrameError):
+        teacher.add(np.zeros(10, dtype=np.uint8))
+    assert teacher.n_frames == 0
+
+
+@pytest.mark.parametrize("threshold", [math.pi / 2, 2.0, 0.0, -0.1])
+def test_threshold_out_of_range(threshold: float) -> None:
+    with pytest.raises(ConfigError, match="threshold_rad"):
+        Config().replace(**{"teach.threshold_rad": threshold})
+    # A Config built without validation is still rejected by the Teacher.
+    cfg = Config(teach=TeachConfig(threshold_rad=threshold))
+    with pytest.raises(ConfigError):
+        Teacher(cfg)
+
+
+@pytest.mark.parametrize("offsets", [(0,), (-100, 100), (-150, -75, 0, 75, 150)])
+def test_number_of_paths(offsets: tuple[int, ...], synthetic_scenes: list[np.ndarray]) -> None:
+    cfg = Config().replace(**{"teach.path_offsets": offsets})
+    route = teach(_blocks(synthetic_scenes[:2], (2, 2), noise=0.0), cfg)
+    assert route.n_paths == len(offsets)
+    assert tuple(p.offset_px for p in route.paths) == offsets
+    _assert_one_segment_per_block(route.paths, (2, 2))
+
+
+def test_path_offset_leaving_the_image() -> None:
+    with pytest.raises(ConfigError, match="path_offsets"):
+        Config().replace(**{"teach.path_offsets": (0, 151)})
+    with pytest.raises(ConfigError, match="path_offsets"):
+        Config().replace(**{"teach.path_offsets": ()})
+
+
+def test_route_model(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
+    run = synthetic_runs[0]
+    route = teach(run.frames)
+    assert route.n_frames == len(run.frames)
+    assert route.input_size == (320, 240)
+    assert route.metadata["blank_frames_skipped"] == 0
+    for path in route.paths:
+        s = path.n_segments
+        assert 2 <= s <= len(run.frames)
+        assert int(path.frame_counts.sum()) == len(run.frames)
+        assert path.start_frames[0] == 0
+        np.testing.assert_array_equal(
+            path.start_frames[1:], np.cumsum(path.frame_counts)[:-1]
+        )
+        assert (path.contrast > 0).all()
+        assert np.isfinite(path.contrast).all()
+        np.testing.assert_allclose(np.linalg.norm(path.keyframes, axis=1), 1.0, atol=1e-5)
+        assert path.components.shape == (s, 2, 480)
+        assert path.progress(0) == 0.0 and path.progress(s - 1) == 1.0
+
+
+def test_greedy_angle_rule(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
+    """The segmentation is exactly: new segment when angle(d_t, keyframe) > threshold."""
+    run = synthetic_runs[0]
+    cfg = Config().replace(**{"teach.threshold_rad": 0.12})
+    route = teach(run.frames, cfg)
+    t = cfg.teach
+    extractor = GistExtractor(cfg.image, cfg.gist, t.window[1])
+    maps = [extractor.maps(working_image(f, cfg.image)[0]) for f in run.frames]
+    for path, offset in zip(route.paths, t.path_offsets, strict=True):
+        left = (cfg.image.width - t.window[0]) // 2 + offset
+        descriptors = [m.descriptor(left, t.window[0]) for m in maps]
+        starts = [0]
+        key = descriptors[0]
+        exceeded = 0
+        for i, d in enumerate(descriptors[1:], start=1):
+            if descriptor_angle(d, key) > t.threshold_rad:
+                starts.append(i)
+                key = d
+                exceeded += 1
+        np.testing.assert_array_equal(path.start_frames, starts)
+        np.testing.assert_array_equal(path.keyframes, np.stack([descriptors[i] for i in starts]))
+        assert exceeded >= 1
+        # Every member of a segment is within the threshold of the segment's keyframe.
+        bounds = [*starts, len(descriptors)]
+        for s, (lo, hi) in enumerate(itertools.pairwise(bounds)):
+            members = np.stack(descriptors[lo:hi])
+            for d in members[1:]:
+                assert descriptor_angle(d, descriptors[lo]) <= t.threshold_rad
+            np.testing.assert_allclose(path.means[s], members.mean(axis=0), atol=1e-6)
+    # A larger threshold gives fewer segments on every path.
+    coarse = teach(run.frames, cfg.replace(**{"teach.threshold_rad": 0.3}))
+    for fine_path, coarse_path in zip(route.paths, coarse.paths, strict=True):
+        assert coarse_path.n_segments < fine_path.n_segments
+
+
+def test_descriptor_angle() -> None:
+    a = np.array([1.0, 0.0], np.float32)
+    b = np.array([1.0, 1.0], np.float32) / np.sqrt(2)
+    assert descriptor_angle(a, a) == pytest.approx(0.0, abs=1e-6)
+    assert descriptor_angle(a, b) == pytest.approx(math.pi / 4, abs=1e-6)
+    assert descriptor_angle(a, np.zeros(2, np.float32)) == pytest.approx(math.pi / 2)
+    assert descriptor_angle(a, 1.0000001 * a) == 0.0  # rounding never leaves acos's domain
+
+
+def test_teach_step_flags(synthetic_scenes: list[np.ndarray]) -> None:
+    teacher = Teacher(dataclasses.replace(Config(), teach=TeachConfig(path_offsets=(0,))))
+    s0 = teacher.add(synthetic_scenes[0], timestamp=1.0, forward_speed=0.3, turn_rate=0.0)
+    s1 = teacher.add(synthetic_scenes[0], timestamp=2.0)
+    s2 = teacher.add(synthetic_scenes[1])
+    assert (s0.index, s1.index, s2.index) == (0, 1, 2)
+    assert (s0.new_segment, s1.new_segment, s2.new_segment) == ((True,), (False,), (True,))
+    route = teacher.finish({"source": "test"})
+    assert route.metadata["source"] == "test"
+    np.testing.assert_array_equal(route.motion.timestamps[:2], [1.0, 2.0])
+    assert np.isnan(route.motion.timestamps[2])
+    assert route.motion.known

@@ -81,7 +81,7 @@ class GistConfig:
     boundary: int = 16
     mode: GistMode = "fast"
     stride: tuple[int, int] = (4, 4)
-    support_threshold: float = 0.05
+    support_threshold: float = 0.01
 
     @property
     def n_filters(self) -> int:

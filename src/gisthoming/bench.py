@@ -18,6 +18,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -117,7 +118,7 @@ def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any
             ),
         )
         with tempfile.TemporaryDirectory() as tmp:
-            n = save_route(r, os.path.join(tmp, "bench.route"))
+            n = save_route(r, Path(tmp) / "bench.route")
         size[storage] = route_size_report(r, n)["bytes_per_segment"]
     return {
         "frame_size": [640, 480],
@@ -133,10 +134,17 @@ def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any
         "stages": {k: round(v, 3) for k, v in stages.items()},
         "segments": list(route.segments),
         "bytes_per_segment": {k: round(v, 1) for k, v in size.items()},
-        "threads": {v: os.environ.get(v, "") for v in THREAD_VARIABLES},
+        "threads": {v: os.environ.get(v, "") for v in THREAD_VARIABLES}
+        | {"opencv": _cv2_threads()},
         "machine": f"{platform.machine()} {platform.processor() or platform.system()}, "
         f"Python {platform.python_version()}, numpy {np.__version__}",
     }
+
+
+def _cv2_threads() -> int:
+    import cv2
+
+    return int(cv2.getNumThreads())
 
 
 def format_report(r: dict[str, Any]) -> str:
@@ -144,7 +152,7 @@ def format_report(r: dict[str, Any]) -> str:
     s = r["stages"]
     lines = [
         f"gisthoming bench: {r['frame_size'][0]}x{r['frame_size'][1]} frames, one thread",
-        f"  repeat step (gist maps, 3-path search, localization, control)",
+        "  repeat step (gist maps, 3-path search, localization, control)",
         f"    gisthoming   median {r['repeat_ms_median']:8.2f} ms  "
         f"(p90 {r['repeat_ms_p90']:.2f} ms, {r['frames']} frames)",
         f"    reference    median {r['reference_repeat_ms_median']:8.2f} ms  "
@@ -166,6 +174,9 @@ def format_report(r: dict[str, Any]) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the child process: ``python -m gisthoming.bench [--json]``."""
     args = list(sys.argv[1:] if argv is None else argv)
+    import cv2
+
+    cv2.setNumThreads(1)
     report = run_benchmark()
     print(json.dumps(report, indent=2) if "--json" in args else format_report(report))
     return 0

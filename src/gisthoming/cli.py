@@ -23,7 +23,7 @@ EXIT_USAGE = 2
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> Any:  # noqa: D102 - argparse API
+    def error(self, message: str) -> Any:
         self.print_usage(sys.stderr)
         self.exit(EXIT_USAGE, f"gisthoming: error: {message}\n")
 
@@ -40,11 +40,19 @@ def _config_from_args(args: argparse.Namespace) -> Config:
     if getattr(args, "config", None):
         path = Path(args.config)
         try:
-            cfg = Config.from_dict(json.loads(path.read_text()))
+            data = json.loads(path.read_text(encoding="utf-8"))
         except OSError as exc:
             raise GisthomingError(f"cannot read configuration {path}: {exc.strerror}") from exc
-        except json.JSONDecodeError as exc:
-            raise GisthomingError(f"configuration {path} is not valid JSON: {exc}") from exc
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise GisthomingError(
+                f"configuration {path} is not valid JSON (UTF-8 text expected): {exc}"
+            ) from exc
+        if not isinstance(data, dict):
+            raise GisthomingError(
+                f"configuration {path} must be a JSON object of sections, e.g. "
+                '{"teach": {"threshold_rad": 0.2}}'
+            )
+        cfg = Config.from_dict(data)
     changes: dict[str, Any] = {}
     for key, attr in (
         ("teach.threshold_rad", "threshold"),
@@ -114,18 +122,25 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
 @contextmanager
 def _jsonl(target: str | None) -> Iterator[IO[str] | None]:
+    """The per-frame log: stdout for '-', else a file that appears only when the run succeeds."""
     if target is None:
         yield None
-    elif target == "-":
+        return
+    if target == "-":
         yield sys.stdout
-    else:
-        path = Path(target)
-        try:
-            handle = path.open("w", encoding="utf-8")
-        except OSError as exc:
-            raise GisthomingError(f"cannot write {path}: {exc.strerror}") from exc
+        return
+    path = Path(target)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        handle = tmp.open("w", encoding="utf-8")
+    except OSError as exc:
+        raise GisthomingError(f"cannot write {path}: {exc.strerror}") from exc
+    try:
         with handle:
             yield handle
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def cmd_repeat(args: argparse.Namespace) -> int:
@@ -138,8 +153,14 @@ def cmd_repeat(args: argparse.Namespace) -> int:
 
     route = load_route(args.route)
     cfg = route.config
-    overrides = {"repeat.fusion": args.fusion, "control.gain": args.gain,
-                 "control.forward_speed": args.speed, "control.max_angular": args.max_angular}
+    overrides = {
+        "repeat.fusion": args.fusion,
+        "repeat.localize_at": args.localize_at,
+        "repeat.refine_heading": False if args.no_refine else None,
+        "control.gain": args.gain,
+        "control.forward_speed": args.speed,
+        "control.max_angular": args.max_angular,
+    }
     changes = {k: v for k, v in overrides.items() if v is not None}
     if changes:
         cfg = cfg.replace(**changes)
@@ -181,11 +202,13 @@ def cmd_repeat(args: argparse.Namespace) -> int:
     if args.json_summary:
         print(json.dumps(summary), file=out)
     else:
-        state = (f"finished at frame {first_finished}" if last.finished else "not finished")
+        state = f"finished at frame {first_finished}" if last.finished else "not finished"
+        where = ", ".join(
+            f"{p.segment + 1}/{n}" for p, n in zip(last.paths, route.segments, strict=True)
+        )
         print(
             f"repeated {frames} frames of {description}: progress {last.progress:.1%}, "
-            f"segments {', '.join(f'{p.segment + 1}/{n}' for p, n in zip(last.paths, route.segments, strict=True))}, "
-            f"{state}",
+            f"segments {where}, {state}",
             file=out,
         )
     _ = dataclasses  # keep import local for speed of the CLI start
@@ -220,16 +243,19 @@ def cmd_info(args: argparse.Namespace) -> int:
         print(json.dumps(info, indent=2, default=list))
         return 0
     g, t = cfg.gist, cfg.teach
+    offsets = ", ".join(map(str, t.path_offsets))
+    kb = report["bytes_per_segment"] / 1024
     print(
         f"route {args.route}\n"
         f"  taught from     {route.metadata.get('source', '?')} ({route.n_frames} frames, "
         f"{route.input_size[0]}x{route.input_size[1]})\n"
-        f"  paths           {route.n_paths} (window centres at {', '.join(map(str, t.path_offsets))} px)\n"
+        f"  paths           {route.n_paths} (window centres at {offsets} px)\n"
         f"  segments        {', '.join(map(str, route.segments))} "
         f"(frames per segment {', '.join(map(str, info['frames_per_segment']))})\n"
-        f"  size            {n_bytes} bytes, {report['bytes_per_segment'] / 1024:.2f} KB per segment "
+        f"  size            {n_bytes} bytes, {kb:.2f} KB per segment "
         f"({report['storage']})\n"
-        f"  working image   {cfg.image.width}x{cfg.image.height}, window {t.window[0]}x{t.window[1]}\n"
+        f"  working image   {cfg.image.width}x{cfg.image.height}, "
+        f"window {t.window[0]}x{t.window[1]}\n"
         f"  gist            {g.n_filters} filters {tuple(g.orientations)}, grid "
         f"{g.grid[0]}x{g.grid[1]}, {g.size} floats, mode {g.mode}\n"
         f"  segmentation    threshold {t.threshold_rad} rad, k = {t.n_components} components\n"
@@ -251,14 +277,19 @@ def cmd_gist(args: argparse.Namespace) -> int:
     cfg = Config()
     extractor = GistExtractor(cfg.image, cfg.gist, cfg.image.height)
     results = []
-    source = ImageFolder.from_files([Path(p) for p in args.images])
-    for frame, name in zip(source, args.images, strict=True):
+    files: list[Path] = []
+    for name in args.images:
+        p = Path(name)
+        files.extend(ImageFolder(p).files if p.is_dir() else [p])
+    source = ImageFolder.from_files(files)
+    for frame, path in zip(source, files, strict=True):
+        name = str(path)
         if args.lmgist:
             d = lmgist(frame.image)
         else:
             working, _ = working_image(frame.image, cfg.image)
             d = extractor.maps(working).descriptor(0, cfg.image.width)
-        results.append({"image": name, "descriptor": [round(float(v), 7) for v in d]})
+        results.append({"image": name, "descriptor": [float(f"{v:.7g}") for v in d]})
     if args.json:
         print(json.dumps(results))
     else:
@@ -285,7 +316,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     """Teach and repeat on a rendered corridor; write the route, a log and a picture."""
     from gisthoming.demo import run_demo
 
-    return run_demo(Path(args.out), quiet=args.quiet)
+    return run_demo(Path(args.out), quiet=args.quiet, thesis=args.thesis)
 
 
 # --- parser ----------------------------------------------------------------------------------
@@ -321,6 +352,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--curves", action="store_true", help="include similarity curves in --jsonl")
     r.add_argument("--json-summary", action="store_true", help="print the summary as JSON")
     r.add_argument("--fusion", choices=("weighted_mean", "weighted_median", "centre"))
+    r.add_argument("--localize-at", choices=("fused", "path"),
+                   help="window position for localization (path = thesis Algorithm 2)")
+    r.add_argument("--no-refine", action="store_true",
+                   help="heading from the segment before localization (thesis order)")
     r.add_argument("--gain", type=float, help="steering gain in 1/s (default 1.0)")
     r.add_argument("--speed", type=float, help="forward speed in m/s (default 0.3)")
     r.add_argument("--max-angular", type=float, help="angular velocity limit in rad/s (0.6)")
@@ -333,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.set_defaults(func=cmd_info)
 
     g = sub.add_parser("gist", help="descriptors of images", description=cmd_gist.__doc__)
-    g.add_argument("images", nargs="+", metavar="IMAGE")
+    g.add_argument("images", nargs="+", metavar="IMAGE", help="image files or folders of images")
     g.add_argument("--lmgist", action="store_true",
                    help="the original LMgist descriptor (256x256, 512 floats)")
     g.add_argument("--json", action="store_true", help='[{"image": ..., "descriptor": [...]}]')
@@ -346,6 +381,9 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="teach and repeat a rendered corridor",
                        description=cmd_demo.__doc__)
     d.add_argument("--out", default="gisthoming-demo", help="output folder (gisthoming-demo)")
+    d.add_argument("--thesis", action="store_true",
+                   help="repeat with the thesis's Algorithm 2 (localize at each path's own "
+                   "offset, heading from the previous segment)")
     d.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
     return p
@@ -354,7 +392,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    raw = list(sys.argv[1:] if argv is None else argv)
+    # "--paths -75,0,75": a value starting with '-' would be taken for an option.
+    for k in range(len(raw) - 1):
+        if raw[k] == "--paths" and raw[k + 1].startswith("-"):
+            raw[k : k + 2] = [f"--paths={raw[k + 1]}", ""]
+    args = parser.parse_args([a for a in raw if a != ""])
     try:
         return int(args.func(args))
     except GisthomingError as exc:

@@ -68,7 +68,8 @@ class GistConfig:
     ``mode="fast"`` computes each filter's response magnitude from the part of the spectrum
     where its transfer function exceeds ``support_threshold``, folded onto a grid
     ``stride = (rows, columns)`` times coarser (exact samples of the response on every
-    ``stride``-th pixel), and averages the samples over each cell. ``mode="exact"`` computes full-resolution
+    ``stride``-th pixel), and averages the samples over each cell. ``mode="exact"`` computes
+    full-resolution
     responses as LMgist does (slow; for checks and benchmarks).
 
     ``prefilter_fc`` is LMgist's ``fc_prefilt`` in cycles per working-image width;
@@ -287,7 +288,10 @@ class Config:
         return cls(**kwargs).validate()
 
     def replace(self, **changes: Any) -> Config:
-        """Return a copy with dotted keys changed, e.g. ``replace(**{"teach.threshold_rad": 0.2})``."""
+        """Return a copy with dotted keys changed.
+
+        Example: ``replace(**{"teach.threshold_rad": 0.2})``.
+        """
         data = self.to_dict()
         for key, value in changes.items():
             section, _, name = key.partition(".")

@@ -15,7 +15,7 @@ from gisthoming.config import ControlConfig
 
 @dataclass(frozen=True)
 class Command:
-    """A velocity command: ``linear`` (m/s, forward positive), ``angular`` (rad/s, left positive)."""
+    """A velocity command: ``linear`` in m/s (forward > 0), ``angular`` in rad/s (left > 0)."""
 
     linear: float
     angular: float

@@ -10,6 +10,7 @@ route file, a per-frame JSON log and a picture.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -75,8 +76,12 @@ def _panel_heading(est: NDArray[np.float64], truth: NDArray[np.float64], w: int,
     return img
 
 
-def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0) -> int:
-    """Run the demo, writing into ``out``; return 0 if the repeat finished."""
+def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: bool = False) -> int:
+    """Run the demo, writing into ``out``; return 0 if the repeat finished.
+
+    ``thesis=True`` repeats with Algorithm 2 as printed (each path localized at its own best
+    offset, heading from the segment before localization) instead of gisthoming's defaults.
+    """
     from tqdm import tqdm
 
     try:
@@ -84,15 +89,19 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0) -> int:
     except OSError as exc:
         raise GisthomingError(f"cannot create output folder {out}: {exc.strerror}") from exc
     corridor = CorridorWorld(length_m=length_m, seed=0).build()
-    kw = {"width": WIDTH, "height": HEIGHT, "hfov_deg": HFOV, "end_m": length_m - 0.5}
-    taught, again = teach_run(corridor, **kw), repeat_run(corridor, **kw)
+    end = length_m - 0.5
+    taught = teach_run(corridor, end_m=end, width=WIDTH, height=HEIGHT, hfov_deg=HFOV)
+    again = repeat_run(corridor, end_m=end, width=WIDTH, height=HEIGHT, hfov_deg=HFOV)
     teacher = Teacher()
     for frame in tqdm(taught.frames, desc="teach", disable=quiet or None, leave=False):
         teacher.add(frame)
     route = teacher.finish({"source": f"synthetic corridor, {length_m:g} m, seed 0"})
     route_path = out / "corridor.route"
     n_bytes = save_route(route, route_path)
-    repeater = Repeater(route)
+    repeat_cfg = route.config.repeat
+    if thesis:
+        repeat_cfg = dataclasses.replace(repeat_cfg, localize_at="path", refine_heading=False)
+    repeater = Repeater(route, repeat=repeat_cfg)
     results = []
     with (out / "repeat.jsonl").open("w") as log:
         for frame in tqdm(again.frames, desc="repeat", disable=quiet or None, leave=False):
@@ -100,6 +109,12 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0) -> int:
             results.append(r)
             log.write(json.dumps(r.to_dict()) + "\n")
     f = (WIDTH / 2) / math.tan(math.radians(HFOV / 2))
+    truth_frame = np.arange(len(results))
+    taught_frame = np.array(
+        [[path.start_frames[p.segment] for path, p in zip(route.paths, r.paths, strict=True)]
+         for r in results]
+    )
+    within = float(np.mean(np.abs(taught_frame - truth_frame[:, None]) <= 5))
     truth = f * np.tan(again.yaw)
     est = np.array([r.heading_px for r in results])
     corr = float(np.corrcoef(est, truth)[0, 1])
@@ -122,7 +137,8 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0) -> int:
         f"({report['bytes_per_segment'] / 1024:.2f} KB per segment)\n"
         f"repeated {len(results)} frames 0.15 m to the side, yaw +-8 deg, darker and noisier: "
         + (f"finished at frame {finished}" if finished is not None else "did NOT finish")
-        + f"; largest step back {backwards} segment(s)\n"
+        + f"; largest step back {backwards} segment(s); localized within 5 frames (25 cm) "
+        f"of the truth on {within:.0%} of frames x paths\n"
         f"heading vs true yaw: correlation {corr:.3f}, median |error| "
         f"{float(np.median(np.abs(est - truth))):.1f} px\n"
         f"wrote {route_path}, {out / 'repeat.jsonl'}, {picture}"

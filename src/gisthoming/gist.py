@@ -10,10 +10,10 @@ Fast responses (``GistConfig.mode = "fast"``). Each Gabor transfer function is b
 The spectrum of the padded image is multiplied by the transfer function only inside the
 filter's support (``G > support_threshold``), and the product is folded (summed modulo the
 grid size) onto a grid ``stride = (sy, sx)`` times coarser. The inverse FFT of that
-small grid gives the response at every ``sy``-th row and ``sx``-th column exactly (folding is the frequency-
-domain image of subsampling); its magnitude is unaffected by the phase ramps that the choice
-of frequency origin introduces. Cell means are then means over those samples (each sample
-standing for its ``sy x sx`` block). Cost: one forward FFT, a multiply over each
+small grid gives the response at every ``sy``-th row and ``sx``-th column exactly (folding is
+the frequency-domain image of subsampling); its magnitude is unaffected by the phase ramps
+that the choice of frequency origin introduces. Cell means are then means over those samples
+(each sample standing for its ``sy x sx`` block). Cost: one forward FFT, a multiply over each
 filter's support, and small inverse FFTs, instead of one full-size inverse FFT per filter.
 
 ``mode = "exact"`` is the straightforward implementation: one full-size complex inverse FFT
@@ -98,7 +98,7 @@ def prefilter(x: FloatArray, fc: float, *, fast: bool) -> FloatArray | None:
     sigma = lowpass_sigma(x.shape[1], fc)
     lowpass = _lowpass_fast if fast else _lowpass_exact
     cv2.subtract(img, lowpass(img, sigma), dst=img)  # whitened
-    energy = lowpass(cv2.multiply(img, img), sigma)
+    energy = lowpass(np.asarray(cv2.multiply(img, img), dtype=np.float32), sigma)
     cv2.max(energy, 0.0, dst=energy)
     cv2.sqrt(energy, dst=energy)
     cv2.add(energy, 0.2, dst=energy)
@@ -127,7 +127,7 @@ def _coverage(edges: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[n
     """
     a = np.maximum(edges[None, :-1], lo[:, None])
     b = np.minimum(edges[None, 1:], hi[:, None])
-    return np.clip(b - a, 0.0, None)
+    return np.asarray(np.clip(b - a, 0.0, None), dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -194,7 +194,7 @@ class GistExtractor:
             self._bank = bank
         # Row bands of the window, as weights over sample rows (each sample row stands for
         # ``s`` pixel rows centred on it).
-        n_cols, n_rows = gist.grid
+        n_rows = gist.grid[1]
         top = (self.height - window_height) / 2.0
         ys = np.arange(self.grid[0]) * sy - self.pad_y + 0.5
         edges = np.concatenate([ys - sy / 2.0, [ys[-1] + sy / 2.0]])
@@ -261,7 +261,7 @@ class GistExtractor:
         if self._bank is not None:
             spectrum = scipy.fft.fft2(padded, workers=1).astype(np.complex64)
             z = scipy.fft.ifft2(spectrum[None] * self._bank, axes=(-2, -1), workers=1)
-            return np.abs(z).astype(np.float32)
+            return np.asarray(np.abs(z), dtype=np.float32)
         # Modulating by (-1)^(x+y) centres the spectrum (an fftshift without the copy).
         spectrum = scipy.fft.fft2(padded * self._checker, workers=1)
         folded = self._folded
@@ -279,12 +279,12 @@ class GistExtractor:
                     out[:h, :w] += prod[rs, cs]
                 first = False
         z = scipy.fft.ifft2(folded, axes=(-2, -1), workers=1)
-        return np.abs(z)
+        return np.asarray(np.abs(z), dtype=np.float32)
 
     def maps(self, working: FloatArray) -> GistMaps:
         """Gist maps of a working image (shape (H, W), float32)."""
         mag = self.responses(working)
-        n_cols, n_rows = self.gist.grid
+        n_rows = self.gist.grid[1]
         if mag is None:
             integral = np.zeros((self.gist.n_filters, n_rows, self.width + 1), np.float32)
             return GistMaps(integral, self.gist.grid, blank=True)
@@ -352,7 +352,8 @@ class GistMaps:
         -------
         ndarray of float32, shape (n_filters * columns * rows,)
         """
-        return self.descriptors(np.array([left]), window_width)[0]
+        out: FloatArray = self.descriptors(np.array([left]), window_width)[0]
+        return out
 
     def descriptors(self, lefts: IntArray, window_width: int) -> FloatArray:
         """L2-normalised descriptors of several windows.
@@ -419,7 +420,7 @@ class GistMaps:
                 num += (keys[c] @ means)[idx[c]]
                 den += energy[idx[c]]
         sim = num / np.sqrt(np.maximum(den, _EPS))
-        return sim.astype(np.float32)
+        return np.asarray(sim, dtype=np.float32)
 
 
 @functools.lru_cache(maxsize=64)

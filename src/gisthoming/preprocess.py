@@ -96,9 +96,13 @@ def working_image(image: NDArray[np.generic], cfg: ImageConfig) -> tuple[FloatAr
     x0, y0 = int(crop.x0), int(crop.y0)
     bw, bh = round(cfg.width / crop.scale), round(cfg.height / crop.scale)
     bh = min(h - y0, max(1, round(cfg.height * bw / cfg.width)))
-    band = np.ascontiguousarray(frame[y0 : y0 + bh, x0 : x0 + bw]).astype(np.float32)
+    band: FloatArray = np.ascontiguousarray(frame[y0 : y0 + bh, x0 : x0 + bw]).astype(np.float32)
     if band.ndim == 3:
-        band = cv2.transform(band[:, :, :3], _MEAN3) if band.shape[2] >= 3 else band[:, :, 0]
+        band = (
+            np.asarray(cv2.transform(band[:, :, :3], _MEAN3), dtype=np.float32)
+            if band.shape[2] >= 3
+            else band[:, :, 0]
+        )
     interp = cv2.INTER_AREA if crop.scale < 0.7 else cv2.INTER_LINEAR
     out = cv2.resize(band, (cfg.width, cfg.height), interpolation=interp)
     if not np.isfinite(out).all():

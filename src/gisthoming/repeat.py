@@ -35,7 +35,7 @@ from gisthoming.gist import GistExtractor, GistMaps
 from gisthoming.heading import HeadingSearch, Window, path_windows, search_heading
 from gisthoming.localize import Localization, local_window, localize
 from gisthoming.preprocess import Crop, working_image
-from gisthoming.route import PathModel, Route
+from gisthoming.route import Route
 
 FloatArray = NDArray[np.float32]
 
@@ -256,7 +256,8 @@ class Repeater:
             for p, (path, w) in enumerate(zip(paths, windows, strict=True)):
                 i = before[p]
                 lo, hi = local_window(path, i, rcfg.window_behind, rcfg.window_ahead)
-                shift = np.full(hi - lo, fused if rcfg.localize_at == "fused" else searches[p].offset)
+                own = searches[p].offset
+                shift = np.full(hi - lo, fused if rcfg.localize_at == "fused" else own)
                 lefts = np.clip(w.left + np.round(shift).astype(np.int64),
                                 w.search_lefts[0], w.search_lefts[-1])
                 descriptors = maps.descriptors(lefts, w.width)

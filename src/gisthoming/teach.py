@@ -172,7 +172,7 @@ class Teacher:
         flags = tuple(
             p.add(maps.descriptor(p.window.left, width), maps, self._n) for p in self._paths
         )
-        self._motion.append(tuple(_nan(v) for v in (timestamp, forward_speed, turn_rate)))
+        self._motion.append((_nan(timestamp), _nan(forward_speed), _nan(turn_rate)))
         self._n += 1
         return TeachStep(self._n - 1, flags, False)
 

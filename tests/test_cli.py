@@ -1,0 +1,834 @@
+"""End-to-end tests of the ``gisthoming`` command line, run as a user would run it.
+
+The workflows start the real program in a child process (``python -m gisthoming.cli ...``) on
+frames the tests write into temporary folders. Most error cases call :func:`gisthoming.cli.main`
+in-process (faster; one of each kind still runs as a child process), and so do the tests that
+patch the library to interrupt a teach. Real-data tests skip when the shared data is absent.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+import os
+import subprocess
+import sys
+import zipfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+
+import gisthoming
+from gisthoming import cli
+from gisthoming.config import Config
+from gisthoming.synthetic import SyntheticRun
+
+N_FRAMES = 40
+ERROR_PREFIX = "gisthoming: error:"
+RECORD_KEYS = {
+    "frame", "segment", "progress", "heading_px", "angular_velocity", "confidence", "finished",
+    "paths",
+}  # fmt: skip
+PATH_KEYS = {"segment", "offset_px", "weight"}
+
+
+# --- helpers ---------------------------------------------------------------------------------
+
+
+def run_cli(*args: str | os.PathLike[str], cwd: Path | None = None,
+            timeout: float = 60) -> subprocess.CompletedProcess[str]:  # fmt: skip
+    """Run ``python -m gisthoming.cli ARGS`` in a child process and capture its output."""
+    return subprocess.run(
+        [sys.executable, "-m", "gisthoming.cli", *map(os.fspath, args)],
+        cwd=cwd, capture_output=True, text=True, timeout=timeout, check=False,
+    )  # fmt: skip
+
+
+def run_main(capsys: pytest.CaptureFixture[str],
+             *args: str | os.PathLike[str]) -> subprocess.CompletedProcess[str]:  # fmt: skip
+    """Run ``gisthoming.cli.main(ARGS)`` in-process; its status and output as a child's would be.
+
+    Faster than :func:`run_cli`; an exception escaping ``main`` fails the calling test (where a
+    child process would print a traceback).
+    """
+    argv = [os.fspath(a) for a in args]
+    capsys.readouterr()
+    try:
+        status = cli.main(argv)
+    except SystemExit as exc:  # argparse: --help, --version, usage errors
+        status = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return subprocess.CompletedProcess(argv, status, out, err)
+
+
+def _reject_constant(name: str) -> Any:
+    raise AssertionError(f"non-finite number {name} in JSON output")
+
+
+def loads(text: str) -> Any:
+    """``json.loads`` that fails on NaN / Infinity."""
+    return json.loads(text, parse_constant=_reject_constant)
+
+
+def jsonl(text: str) -> list[dict[str, Any]]:
+    """Parse JSON lines (every line must be one JSON object)."""
+    records = [loads(line) for line in text.splitlines()]
+    assert records and all(isinstance(r, dict) for r in records)
+    return records
+
+
+def ok(result: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[str]:
+    """Assert a successful run without a traceback; return it."""
+    assert result.returncode == 0, result.stderr
+    assert "Traceback" not in result.stderr
+    return result
+
+
+def assert_user_error(
+    result: subprocess.CompletedProcess[str], *, usage: bool = False, mentions: str = ""
+) -> str:
+    """Exit 2, one ``gisthoming: error:`` line (after argparse's usage if ``usage``), no traceback.
+
+    Returns the error line.
+    """
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.splitlines()
+    errors = [line for line in lines if line.startswith(ERROR_PREFIX)]
+    assert len(errors) == 1, result.stderr
+    assert lines[-1] == errors[0]
+    if usage:
+        assert lines[0].startswith("usage: gisthoming")
+    else:
+        assert len(lines) == 1, result.stderr
+    assert mentions.lower() in errors[0].lower(), errors[0]
+    return errors[0]
+
+
+def listing(folder: Path) -> list[str]:
+    """Every name in ``folder``, hidden ones included."""
+    return sorted(p.name for p in folder.iterdir())
+
+
+def write_frames(folder: Path, frames: Sequence[np.ndarray], ext: str = "png") -> Path:
+    """Write ``frame_0.EXT`` .. ``frame_{N-1}.EXT`` (unpadded numbers: natural sort matters)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, frame in enumerate(frames):
+        assert cv2.imwrite(str(folder / f"frame_{i}.{ext}"), frame)
+    return folder
+
+
+def info_json(route: Path, capsys: pytest.CaptureFixture[str] | None = None) -> dict[str, Any]:
+    """``gisthoming info ROUTE --json`` parsed (in-process when given ``capsys``)."""
+    args = ("info", route, "--json")
+    result = ok(run_main(capsys, *args) if capsys is not None else run_cli(*args))
+    data = loads(result.stdout)
+    assert isinstance(data, dict)
+    return data
+
+
+def teach_to(source: Path, out: Path, *options: str) -> subprocess.CompletedProcess[str]:
+    """``gisthoming teach SOURCE -o OUT -q OPTIONS`` that must succeed."""
+    result = ok(run_cli("teach", source, "-o", out, "-q", *options))
+    assert out.is_file()
+    return result
+
+
+def rebuild_route(src: Path, dst: Path, **header_changes: Any) -> None:
+    """Copy a route file member by member, patching its JSON header and re-signing it.
+
+    The header hash is recomputed as ``routefile`` documents it: SHA-256 of
+    ``json.dumps(h, sort_keys=True, separators=(",", ":"))`` of the header without the hash.
+    """
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for member in zin.infolist():
+            data = zin.read(member)
+            if member.filename == "gisthoming-route.json":
+                header = json.loads(data)
+                header.update(header_changes)
+                header.pop("header_sha256")
+                canonical = json.dumps(header, sort_keys=True, separators=(",", ":"))
+                header["header_sha256"] = hashlib.sha256(canonical.encode()).hexdigest()
+                data = json.dumps(header, indent=1, sort_keys=True).encode()
+            zout.writestr(member, data)
+
+
+# --- fixtures --------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def folders(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, Path]:
+    """(teach folder of PNGs, repeat folder of JPEGs), 40 frames each, 320x240."""
+    taught, repeated = synthetic_runs
+    base = tmp_path_factory.mktemp("frames")
+    return (
+        write_frames(base / "teach", taught.frames[:N_FRAMES], "png"),
+        write_frames(base / "repeat", repeated.frames[:N_FRAMES], "jpg"),
+    )
+
+
+@pytest.fixture(scope="module")
+def taught(
+    folders: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    """A route taught with default options from the teach folder, and the teach run."""
+    out = tmp_path_factory.mktemp("route") / "r.route"
+    return out, teach_to(folders[0], out)
+
+
+@pytest.fixture(scope="module")
+def route(taught: tuple[Path, subprocess.CompletedProcess[str]]) -> Path:
+    return taught[0]
+
+
+@pytest.fixture(scope="module")
+def default_info(route: Path) -> dict[str, Any]:
+    return info_json(route)
+
+
+# --- 1. folder of images: teach -> info -> repeat ----------------------------------------------
+
+
+def test_python_dash_m_and_installed_script_agree() -> None:
+    result = ok(run_cli("--version"))
+    assert result.stdout.strip() == f"gisthoming {gisthoming.__version__}"
+    script = Path(sys.executable).with_name("gisthoming")
+    if not script.exists():
+        pytest.skip(f"no installed script at {script}")
+    other = subprocess.run([script, "--version"], capture_output=True, text=True, check=False)
+    assert other.returncode == 0 and other.stdout == result.stdout
+
+
+def test_teach_prints_segments_and_bytes(
+    taught: tuple[Path, subprocess.CompletedProcess[str]], folders: tuple[Path, Path]
+) -> None:
+    out, result = taught
+    text = result.stdout
+    assert f"taught {N_FRAMES} frames from image folder {folders[0]}" in text
+    seg_line = next(line for line in text.splitlines() if line.startswith("segments per path:"))
+    segments = [int(v) for v in seg_line.split(":")[1].split(",")]
+    assert len(segments) == 3 and all(1 <= s <= N_FRAMES for s in segments)
+    wrote = next(line for line in text.splitlines() if line.startswith("wrote "))
+    assert f"wrote {out}: {out.stat().st_size} bytes" in wrote
+    assert "(3 paths, float16)" in wrote
+    assert result.stderr == ""  # -q: no progress bar
+    assert listing(out.parent) == ["r.route"]  # no temporary file left next to it
+
+
+def test_info_text(route: Path, default_info: dict[str, Any]) -> None:
+    text = ok(run_cli("info", route)).stdout
+    assert text.startswith(f"route {route}\n")
+    assert f"({N_FRAMES} frames, 320x240)" in text
+    assert "paths           3 (window centres at -75, 0, 75 px)" in text
+    assert f"{route.stat().st_size} bytes" in text and "(float16)" in text
+    assert "segments        " + ", ".join(map(str, default_info["segments"])) in text
+    assert "motion          not recorded" in text
+
+
+def test_info_json(
+    route: Path, default_info: dict[str, Any],
+    taught: tuple[Path, subprocess.CompletedProcess[str]],
+) -> None:  # fmt: skip
+    info = default_info
+    assert {"paths", "segments", "bytes", "bytes_per_segment"} <= info.keys()
+    assert info["paths"] == 3
+    assert info["bytes"] == route.stat().st_size
+    segments = info["segments"]
+    assert len(segments) == 3
+    assert f"segments per path: {', '.join(map(str, segments))}" in taught[1].stdout
+    assert info["bytes_per_segment"] == pytest.approx(info["bytes"] / (sum(segments) / 3))
+    assert info["n_frames"] == N_FRAMES and info["input_size"] == [320, 240]
+    assert info["path_offsets_px"] == [-75, 0, 75]
+    assert info["storage"] == "float16" and info["motion_known"] is False
+    assert info["metadata"]["source"].startswith("image folder ")
+
+
+def test_repeat_writes_one_json_object_per_frame(
+    route: Path, folders: tuple[Path, Path], default_info: dict[str, Any], tmp_path: Path
+) -> None:
+    out = tmp_path / "out.jsonl"
+    result = ok(run_cli("repeat", route, folders[1], "--jsonl", out, "-q"))
+    assert result.stdout.startswith(f"repeated {N_FRAMES} frames of image folder {folders[1]}")
+    records = jsonl(out.read_text())
+    assert len(records) == N_FRAMES
+    assert [r["frame"] for r in records] == list(range(N_FRAMES))
+    # natural order: frame_2 before frame_10
+    assert [r["name"] for r in records] == [f"frame_{i}.jpg" for i in range(N_FRAMES)]
+    for r in records:
+        assert r.keys() >= RECORD_KEYS
+        assert 0.0 <= r["progress"] <= 1.0 and 0.0 <= r["confidence"] <= 1.0
+        assert isinstance(r["finished"], bool)
+        assert len(r["paths"]) == 3
+        for p, n_segments in zip(r["paths"], default_info["segments"], strict=True):
+            assert p.keys() >= PATH_KEYS and "similarity" not in p
+            assert 0 <= p["segment"] < n_segments
+            assert math.isfinite(p["offset_px"]) and p["weight"] >= 0
+    # the repeat run drives the same stretch: it must get well along the route
+    assert records[-1]["progress"] > 0.5
+
+
+def test_repeat_jsonl_to_stdout_with_curves_and_json_summary(
+    route: Path, folders: tuple[Path, Path]
+) -> None:
+    result = ok(run_cli("repeat", route, folders[1], "--jsonl", "-", "--curves",
+                        "--json-summary"))  # fmt: skip
+    records = jsonl(result.stdout)  # stdout holds nothing but the JSON lines
+    assert [r["frame"] for r in records] == list(range(N_FRAMES))
+    for r in records:
+        for p in r["paths"]:
+            sim = p["similarity"]
+            assert isinstance(sim, list) and len(sim) >= 2
+            assert len(p["offsets_px"]) == len(sim)
+            assert all(math.isfinite(s) for s in sim)
+    # with --jsonl - the summary goes to stderr (and no progress bar)
+    summary = loads(result.stderr.strip())
+    assert summary["frames"] == N_FRAMES
+    assert summary["progress"] == pytest.approx(records[-1]["progress"], abs=1e-4)
+    assert summary["finished"] == records[-1]["finished"]
+
+
+def test_repeat_on_the_teach_frames_finishes(
+    route: Path, folders: tuple[Path, Path], default_info: dict[str, Any], tmp_path: Path
+) -> None:
+    out = tmp_path / "self.jsonl"
+    result = ok(run_cli("repeat", route, folders[0], "--jsonl", out, "--json-summary", "-q"))
+    summary = loads(result.stdout)
+    records = jsonl(out.read_text())
+    assert summary["frames"] == len(records) == N_FRAMES
+    assert summary["segments"] == default_info["segments"]
+    assert summary["finished"] is True and summary["progress"] == 1.0
+    assert summary["final_segments"] == [s - 1 for s in default_info["segments"]]
+    last = records[-1]
+    assert last["finished"] is True and last["progress"] == 1.0
+    first = summary["finished_at_frame"]
+    assert first is not None and 0 < first < N_FRAMES
+    assert [r["finished"] for r in records] == [i >= first for i in range(N_FRAMES)]
+    assert last["angular_velocity"] == 0.0  # a finished route commands a stop
+
+
+def test_summary_text_without_jsonl(route: Path, folders: tuple[Path, Path]) -> None:
+    result = ok(run_cli("repeat", route, folders[0], "-q"))
+    assert result.stdout.startswith(f"repeated {N_FRAMES} frames")
+    assert "progress 100.0%" in result.stdout and "finished at frame" in result.stdout
+    assert len(result.stdout.splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    ("options", "expect"),
+    [
+        (["--storage", "q8"], {"storage": "q8"}),
+        (["--storage", "float32"], {"storage": "float32"}),
+        (["--paths=-100,0,100"], {"path_offsets_px": [-100, 0, 100], "paths": 3}),
+        (["--paths", "0"], {"path_offsets_px": [0], "paths": 1}),
+        (["--threshold", "0.3"], {"threshold_rad": 0.3}),
+        (["--components", "1"], {"n_components": 1}),
+    ],
+    ids=["q8", "float32", "paths-eq", "one-path", "threshold", "components"],
+)
+def test_teach_options_change_info(
+    options: list[str], expect: dict[str, Any], folders: tuple[Path, Path],
+    default_info: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    out = tmp_path / "opt.route"
+    result = teach_to(folders[0], out, *options)
+    info = info_json(out, capsys)
+    teach_cfg = info["config"]["teach"]
+    for key, value in expect.items():
+        got = teach_cfg[key] if key in ("threshold_rad", "n_components") else info[key]
+        assert got == value, (key, got)
+    assert len(info["segments"]) == info["paths"] == len(info["path_offsets_px"])
+    assert info["bytes"] == out.stat().st_size
+    assert f"({info['paths']} paths, {info['storage']})" in result.stdout
+    default_bytes = default_info["bytes"]
+    if "storage" in expect:  # float16 is the default; q8 is smaller, float32 larger
+        assert teach_cfg["storage"] == expect["storage"]
+        if expect["storage"] == "q8":
+            assert info["bytes"] < 0.75 * default_bytes
+        else:
+            assert info["bytes"] > 1.5 * default_bytes
+    if "threshold_rad" in expect:  # a coarser threshold makes fewer, longer segments
+        assert all(s < d for s, d in zip(info["segments"], default_info["segments"], strict=True))
+    if "n_components" in expect:
+        assert info["bytes"] < default_bytes
+    if expect.get("paths") == 1:
+        assert info["bytes"] < 0.5 * default_bytes
+
+
+def test_teach_paths_with_negative_offset_as_separate_argument(
+    folders: tuple[Path, Path], tmp_path: Path
+) -> None:
+    out = tmp_path / "neg.route"
+    teach_to(folders[0], out, "--paths", "-100,0,100")
+    assert info_json(out)["path_offsets_px"] == [-100, 0, 100]
+
+
+def test_config_file_and_flag_override(folders: tuple[Path, Path], tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    config = tmp_path / "cfg.json"
+    config.write_text(json.dumps({"teach": {"threshold_rad": 0.25, "storage": "q8"}}))
+    out = tmp_path / "cfg.route"
+    teach_to(folders[0], out, "--config", str(config), "--storage", "float32")
+    teach_cfg = info_json(out, capsys)["config"]["teach"]
+    assert teach_cfg["threshold_rad"] == 0.25  # from the file
+    assert teach_cfg["storage"] == "float32"  # the flag wins over the file
+
+
+def test_teach_skips_a_blank_frame(synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+                                   tmp_path: Path) -> None:  # fmt: skip
+    frames = list(synthetic_runs[0].frames[:12])
+    frames[4] = np.zeros_like(frames[4])
+    out = tmp_path / "b.route"
+    result = teach_to(write_frames(tmp_path / "src", frames), out)
+    assert "taught 11 frames" in result.stdout and "(1 blank frames skipped)" in result.stdout
+    info = info_json(out)
+    assert info["n_frames"] == 11 and info["metadata"]["blank_frames_skipped"] == 1
+
+
+def test_broken_pipe_on_jsonl_stdout_is_quiet(route: Path, folders: tuple[Path, Path]) -> None:
+    """``gisthoming repeat ... --jsonl - | head -1``: no traceback, exit status 0."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gisthoming.cli", "repeat", str(route), str(folders[1]),
+         "--jsonl", "-", "--curves"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    assert proc.stdout is not None and proc.stderr is not None
+    first = proc.stdout.readline()
+    proc.stdout.close()
+    stderr = proc.stderr.read()
+    assert proc.wait(timeout=60) == 0, stderr
+    assert loads(first)["frame"] == 0
+    assert "Traceback" not in stderr and "Exception ignored" not in stderr
+
+
+# --- 2. a video file -------------------------------------------------------------------------
+
+
+def test_teach_and_repeat_from_mjpg_video(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], route: Path, tmp_path: Path
+) -> None:
+    video = tmp_path / "teach.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (320, 240))
+    if not writer.isOpened():
+        pytest.skip("this OpenCV cannot write MJPG .avi files")
+    for frame in synthetic_runs[0].frames[:N_FRAMES]:
+        writer.write(frame)
+    writer.release()
+    assert video.stat().st_size > 0
+
+    out = tmp_path / "video.route"
+    result = teach_to(video, out)
+    assert f"taught {N_FRAMES} frames from video {video}" in result.stdout
+    info = info_json(out)
+    assert info["n_frames"] == N_FRAMES and info["input_size"] == [320, 240]
+    assert info["motion_known"] is True  # the container gives timestamps
+
+    # repeating the folder-taught route on the video: timestamps in the log, and it finishes
+    log = tmp_path / "video.jsonl"
+    summary = loads(ok(run_cli("repeat", route, video, "--jsonl", log, "--json-summary",
+                               "-q")).stdout)  # fmt: skip
+    records = jsonl(log.read_text())
+    stamps = [r["timestamp"] for r in records]
+    assert len(records) == N_FRAMES and stamps == sorted(stamps) and stamps[-1] > stamps[0]
+    assert summary["finished"] is True
+
+
+# --- 3. real data ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def corridor_route(
+    shared_dir: Callable[..., Path], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, Path]:
+    """(route taught from corridor/ref, the corridor folder)."""
+    corridor = shared_dir("datasets", "corridor")
+    out = tmp_path_factory.mktemp("corridor") / "corridor.route"
+    teach_to(corridor / "ref", out)
+    return out, corridor
+
+
+def _segments_never_step_back_more_than_one(records: list[dict[str, Any]]) -> None:
+    fused = np.array([r["segment"] for r in records])
+    per_path = np.array([[p["segment"] for p in r["paths"]] for r in records])
+    assert np.diff(fused).min() >= -1
+    assert np.diff(per_path, axis=0).min() >= -1
+
+
+def test_corridor_repeat_on_its_own_reference_run(
+    corridor_route: tuple[Path, Path], tmp_path: Path
+) -> None:
+    out, corridor = corridor_route
+    n_images = len(list((corridor / "ref").glob("*.jpg")))
+    log = tmp_path / "ref.jsonl"
+    ok(run_cli("repeat", out, corridor / "ref", "--jsonl", log, "-q"))
+    records = jsonl(log.read_text())
+    assert len(records) == n_images
+    _segments_never_step_back_more_than_one(records)
+    assert records[-1]["finished"] is True and records[-1]["progress"] == 1.0
+
+
+def test_corridor_repeat_on_the_query_run(
+    corridor_route: tuple[Path, Path], tmp_path: Path
+) -> None:
+    out, corridor = corridor_route
+    log = tmp_path / "query.jsonl"
+    result = ok(run_cli("repeat", out, corridor / "query", "--jsonl", log, "--json-summary",
+                        "-q"))  # fmt: skip
+    summary = loads(result.stdout)
+    records = jsonl(log.read_text())
+    assert summary["frames"] == len(records) > 0
+    progress = summary["progress"]
+    print(f"corridor query: final progress {progress:.3f}, finished {summary['finished']}, "
+          f"final segments {summary['final_segments']} of {summary['segments']}")  # fmt: skip
+    assert 0.0 <= progress <= 1.0
+    assert progress == pytest.approx(records[-1]["progress"], abs=1e-4)
+
+
+# --- 4. gist ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def two_images(folders: tuple[Path, Path]) -> tuple[Path, Path]:
+    return folders[0] / "frame_0.png", folders[0] / "frame_30.png"
+
+
+def test_gist_json_default_descriptor(two_images: tuple[Path, Path]) -> None:
+    a, b = two_images
+    results = loads(ok(run_cli("gist", a, b, "--json")).stdout)
+    assert isinstance(results, list) and [r["image"] for r in results] == [str(a), str(b)]
+    size = Config().gist.size
+    assert size == 480
+    da, db = (np.array(r["descriptor"]) for r in results)
+    assert da.shape == db.shape == (size,)
+    assert np.isfinite(da).all() and np.linalg.norm(da) > 0
+    assert not np.allclose(da, db)  # different places, different descriptors
+
+
+def test_gist_lmgist_json_and_text_output(two_images: tuple[Path, Path]) -> None:
+    a, b = two_images
+    results = loads(ok(run_cli("gist", a, b, "--lmgist", "--json")).stdout)
+    assert [len(r["descriptor"]) for r in results] == [512, 512]
+
+    text = ok(run_cli("gist", a, b)).stdout
+    lines = text.splitlines()
+    assert len(lines) == 2
+    for line, image in zip(lines, (a, b), strict=True):
+        name, *values = line.split(" ")
+        assert name == str(image) and len(values) == 480
+        assert all(math.isfinite(float(v)) for v in values)
+
+
+def test_gist_lmgist_matches_matlab(shared_dir: Callable[..., Path]) -> None:
+    root = shared_dir("reference", "lmgist")
+    image = root / "images" / "camera.png"
+    results = loads(ok(run_cli("gist", image, "--lmgist", "--json")).stdout)
+    got = np.array(results[0]["descriptor"], dtype=np.float64)
+    ref = np.loadtxt(root / "descriptors" / "camera.txt")
+    assert got.shape == ref.shape == (512,)
+    assert np.corrcoef(got, ref)[0, 1] > 0.9999
+
+
+# --- 5. bad input ----------------------------------------------------------------------------
+
+
+def _bad_source(case: str, root: Path, folders: tuple[Path, Path]) -> Path:
+    """A source that teach must refuse."""
+    folder = root / case
+    if case == "missing":
+        return folder
+    folder.mkdir(parents=True)
+    if case == "text_only":
+        (folder / "notes.txt").write_text("not an image\n")
+    elif case in ("corrupt", "corrupt_jpeg_header"):
+        for i in range(4):
+            (folder / f"frame_{i}.png").write_bytes((folders[0] / f"frame_{i}.png").read_bytes())
+        head = b"\xff\xd8\xff\xe0" if case == "corrupt_jpeg_header" else b""
+        (folder / "frame_2.jpg").write_bytes(head + b" this is not really a jpeg")
+    elif case == "black":
+        write_frames(folder, [np.zeros((240, 320, 3), np.uint8)] * 5)
+    return folder
+
+
+@pytest.mark.parametrize(
+    ("case", "mentions"),
+    [
+        ("missing", "no such file, folder or source"),
+        ("empty", "no images"),
+        ("text_only", "no images"),
+        ("corrupt", "frame_2.jpg"),
+        ("corrupt_jpeg_header", "frame_2.jpg"),
+        ("black", "blank frames"),
+    ],
+)
+def test_teach_refuses_bad_sources(
+    case: str, mentions: str, folders: tuple[Path, Path], tmp_path: Path
+) -> None:
+    source = _bad_source(case, tmp_path / "src", folders)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    result = run_cli("teach", source, "-o", out_dir / "r.route", "-q")
+    if case == "corrupt_jpeg_header":
+        # libjpeg itself writes "Premature end of JPEG file" to fd 2 before gisthoming's line,
+        # so only the gisthoming part of the contract is checked here.
+        stderr = result.stderr.splitlines()
+        result = subprocess.CompletedProcess(result.args, result.returncode, result.stdout,
+                                             "\n".join(stderr[-1:]) + "\n")  # fmt: skip
+        assert not any(line.startswith(ERROR_PREFIX) for line in stderr[:-1])
+    assert_user_error(result, mentions=mentions)
+    assert listing(out_dir) == []
+    assert result.stdout == ""
+
+
+@pytest.fixture(scope="module")
+def bad_routes(route: Path, folders: tuple[Path, Path],
+               tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:  # fmt: skip
+    root = tmp_path_factory.mktemp("bad_routes")
+    data = route.read_bytes()
+    (root / "truncated.route").write_bytes(data[: len(data) // 2])
+    (root / "image.route").write_bytes((folders[0] / "frame_0.png").read_bytes())
+    rebuild_route(route, root / "v1.route")
+    rebuild_route(route, root / "v2.route", format_version=2)
+    return {
+        "missing": root / "missing.route",
+        "truncated": root / "truncated.route",
+        "image": root / "image.route",
+        "v1": root / "v1.route",
+        "v2": root / "v2.route",
+    }
+
+
+def test_rebuilt_route_with_format_version_1_still_loads(bad_routes: dict[str, Path]) -> None:
+    """Control for the version-2 case: the rebuild itself keeps the file valid."""
+    assert info_json(bad_routes["v1"])["paths"] == 3
+
+
+@pytest.mark.parametrize("command", ["info", "repeat"])
+@pytest.mark.parametrize(
+    ("case", "mentions"),
+    [
+        ("missing", "no such route file"),
+        ("truncated", "truncated or corrupt"),
+        ("image", "not a gisthoming route file"),
+        ("v2", "upgrade gisthoming"),
+    ],
+)
+def test_bad_route_files(
+    command: str, case: str, mentions: str, bad_routes: dict[str, Path],
+    folders: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    path = bad_routes[case]
+    log = tmp_path / "out.jsonl"
+    args = ["info", path] if command == "info" else ["repeat", path, folders[1], "--jsonl", log]
+    # one of each in a real child process, the rest in-process (faster)
+    run = run_cli if case == "truncated" else functools.partial(run_main, capsys)
+    line = assert_user_error(run(*args), mentions=mentions)
+    assert str(path) in line
+    if case == "v2":
+        assert "format version 2" in line
+    assert listing(tmp_path) == []  # no log written
+
+
+def test_output_path_is_a_folder(folders: tuple[Path, Path], tmp_path: Path) -> None:
+    target = tmp_path / "routes"
+    target.mkdir()
+    assert_user_error(run_cli("teach", folders[0], "-o", target, "-q"), mentions="is a folder")
+    assert listing(target) == [] and listing(tmp_path) == ["routes"]
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["teach", "SRC", "-o", "OUT", "--paths", "a,b"],
+        ["teach", "SRC", "-o", "OUT", "--paths", "1.5"],
+        ["teach", "SRC", "-o", "OUT", "--storage", "float64"],
+        ["teach", "SRC"],
+        ["frobnicate"],
+        [],
+    ],
+    ids=["paths-text", "paths-float", "storage", "no-output", "unknown-command", "no-command"],
+)
+def test_argparse_errors(args: list[str], folders: tuple[Path, Path], tmp_path: Path,
+                         capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    out = tmp_path / "r.route"
+    real = [str(folders[0]) if a == "SRC" else str(out) if a == "OUT" else a for a in args]
+    run = run_cli if args == ["frobnicate"] else functools.partial(run_main, capsys)
+    assert_user_error(run(*real), usage=True)
+    assert listing(tmp_path) == []
+
+
+def test_invalid_paths_message_names_the_value(folders: tuple[Path, Path],
+                                               tmp_path: Path) -> None:  # fmt: skip
+    result = run_cli("teach", folders[0], "-o", tmp_path / "r.route", "--paths", "a,b")
+    line = assert_user_error(result, usage=True, mentions="--paths")
+    assert "'a,b'" in line
+
+
+@pytest.mark.parametrize(
+    ("content", "mentions"),
+    [
+        (None, "cannot read configuration"),
+        (b'{"teach": {', "not valid JSON"),
+        (b'{"teech": {}}', "teech"),
+        (b'{"teach": {"treshold_rad": 0.2}}', "treshold_rad"),
+        (b'{"teach": {"threshold_rad": 5}}', "threshold_rad"),
+        pytest.param(
+            b"[1, 2]", "configuration",
+        ),
+        pytest.param(
+            b'\xff\xfe{"teach": {}}', "configuration",
+        ),
+    ],
+    ids=["missing", "invalid-json", "unknown-section", "unknown-key", "out-of-range",
+         "json-list", "not-utf8"],
+)  # fmt: skip
+def test_bad_config_files(
+    content: bytes | None, mentions: str, folders: tuple[Path, Path], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    config = tmp_path / "cfg.json"
+    if content is not None:
+        config.write_bytes(content)
+    before = listing(tmp_path)
+    args = ("teach", folders[0], "-o", tmp_path / "r.route", "--config", config, "-q")
+    result = run_cli(*args) if content is None else run_main(capsys, *args)
+    assert_user_error(result, mentions=mentions)
+    assert listing(tmp_path) == before
+
+
+@pytest.mark.parametrize(
+    ("case", "mentions"),
+    [("missing", "does not exist"), ("corrupt", "cannot read image")],
+)
+def test_gist_bad_images(case: str, mentions: str, tmp_path: Path,
+                         capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    image = tmp_path / "x.png"
+    if case == "corrupt":
+        image.write_bytes(b"not a png")
+    result = run_main(capsys, "gist", image, "--json")
+    assert_user_error(result, mentions=mentions)
+    assert result.stdout == ""
+
+
+def test_repeat_log_folder_that_does_not_exist(
+    route: Path, folders: tuple[Path, Path], tmp_path: Path
+) -> None:
+    log = tmp_path / "no_such_folder" / "out.jsonl"
+    assert_user_error(run_cli("repeat", route, folders[1], "--jsonl", log, "-q"),
+                      mentions="cannot write")  # fmt: skip
+    assert listing(tmp_path) == []
+
+
+def _interrupt_on_call(monkeypatch: pytest.MonkeyPatch, owner: Any, name: str, n: int) -> None:
+    """Make ``owner.name`` raise KeyboardInterrupt on its ``n``-th call (1-based)."""
+    original = getattr(owner, name)
+    calls = [0]
+
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        calls[0] += 1
+        if calls[0] == n:
+            raise KeyboardInterrupt
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, wrapper)
+
+
+def test_interrupted_teach_leaves_nothing(
+    folders: tuple[Path, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    from gisthoming.teach import Teacher
+
+    _interrupt_on_call(monkeypatch, Teacher, "add", 5)
+    status = cli.main(["teach", str(folders[0]), "-o", str(tmp_path / "r.route"), "-q"])
+    assert status == 130
+    assert listing(tmp_path) == []
+    captured = capsys.readouterr()
+    assert "interrupted" in captured.err and "Traceback" not in captured.err
+    assert captured.out == ""
+
+
+def test_interrupted_save_keeps_the_old_route(
+    folders: tuple[Path, Path], route: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    """Ctrl-C while the file is being written: the previous route survives, no temp file."""
+    from numpy.lib import format as npy_format
+
+    out = tmp_path / "r.route"
+    old = route.read_bytes()
+    out.write_bytes(old)
+    _interrupt_on_call(monkeypatch, npy_format, "write_array", 3)
+    status = cli.main(["teach", str(folders[0]), "-o", str(out), "-q"])
+    assert status == 130
+    assert listing(tmp_path) == ["r.route"] and out.read_bytes() == old
+    assert "interrupted" in capsys.readouterr().err
+
+
+# --- 6. odd frames in a repeat folder --------------------------------------------------------
+
+
+def test_repeat_with_a_black_and_a_wrong_sized_frame(
+    route: Path, synthetic_runs: tuple[SyntheticRun, SyntheticRun], tmp_path: Path
+) -> None:
+    frames = [cv2.resize(f, (640, 480)) for f in synthetic_runs[1].frames[:12]]
+    black, small = 4, 7
+    frames[black] = np.zeros_like(frames[black])
+    frames[small] = cv2.resize(frames[small], (320, 240))
+    source = write_frames(tmp_path / "mixed", frames)
+    log = tmp_path / "mixed.jsonl"
+    result = ok(run_cli("repeat", route, source, "--jsonl", log, "--curves", "-q"))
+    text = log.read_text()
+    assert "NaN" not in text and "Infinity" not in text and "NaN" not in result.stdout
+    records = jsonl(text)  # also rejects NaN / Infinity
+    assert [r["frame"] for r in records] == list(range(len(frames)))
+    assert records[black]["blank"] is True and records[black]["confidence"] == 0
+    assert records[black]["angular_velocity"] == 0
+    assert [r["name"] for r in records if r["blank"]] == [f"frame_{black}.png"]
+    assert records[small]["blank"] is False and records[small]["confidence"] > 0
+    assert all(math.isfinite(r["heading_px"]) for r in records)
+
+
+# --- 7. version and help ---------------------------------------------------------------------
+
+
+def test_version() -> None:
+    result = ok(run_cli("--version"))
+    assert result.stdout.strip() == f"gisthoming {gisthoming.__version__}"
+    assert gisthoming.__version__[0].isdigit()
+
+
+def test_help_lists_the_subcommands() -> None:
+    text = ok(run_cli("--help")).stdout
+    assert text.startswith("usage: gisthoming")
+    for command in ("teach", "repeat", "info", "gist", "bench", "demo"):
+        assert f"    {command} " in text, command
+
+
+@pytest.mark.parametrize("command", ["teach", "repeat", "info", "gist"])
+def test_subcommand_help(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main([command, "--help"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: gisthoming {command}")
+
+
+# --- demo ------------------------------------------------------------------------------------
+
+
+def test_demo_writes_route_log_and_picture(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    result = ok(run_cli("demo", "--out", out, "-q", timeout=120))
+    assert listing(out) == ["corridor.route", "dashboard.png", "repeat.jsonl"]
+    assert "finished at frame" in result.stdout
+    records = jsonl((out / "repeat.jsonl").read_text())
+    assert records[-1]["finished"] is True
+    assert info_json(out / "corridor.route")["bytes"] == (out / "corridor.route").stat().st_size
+    picture = cv2.imread(str(out / "dashboard.png"))
+    assert picture is not None and picture.shape[1] == 2 * 640

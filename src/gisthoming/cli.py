@@ -308,7 +308,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     env = dict(os.environ, **{v: "1" for v in THREAD_VARIABLES})
     cmd = [sys.executable, "-m", "gisthoming.bench"] + (["--json"] if args.json else [])
     if not args.json:
-        print("benchmarking (about a minute)...", file=sys.stderr)
+        print("benchmarking (a few seconds)...", file=sys.stderr)
     return subprocess.call(cmd, env=env)
 
 

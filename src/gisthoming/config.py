@@ -79,7 +79,7 @@ class GistConfig:
     orientations: tuple[int, ...] = (8, 8, 4)
     grid: tuple[int, int] = (6, 4)
     prefilter_fc: float = 4.0
-    boundary: int = 16
+    boundary: int = 8
     mode: GistMode = "fast"
     stride: tuple[int, int] = (4, 4)
     support_threshold: float = 0.01
@@ -186,6 +186,10 @@ class RepeatConfig:
     for the current keyframe (``"path"``, Algorithm 2). Forward motion pushes the side windows'
     own best offsets outwards, towards the view of the keyframe being left, which biases
     Algorithm 2's localization backwards; the fused offset cancels that to first order.
+    ``recover`` lets a path whose place along the route disagrees with another path's also
+    score the segments around that other place, and move there if they explain its view
+    better (see :meth:`gisthoming.repeat.Repeater._recover`); False = the thesis's
+    independent paths.
     """
 
     window_behind: int = 1
@@ -195,6 +199,7 @@ class RepeatConfig:
     finish_segments: int = 2
     finish_rule: FinishRule = "all"
     refine_heading: bool = True
+    recover: bool = True
     localize_at: Literal["fused", "path"] = "fused"
 
     def validate(self) -> None:

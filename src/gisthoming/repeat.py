@@ -33,7 +33,7 @@ from gisthoming.config import Config, ControlConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, steer
 from gisthoming.gist import GistExtractor, GistMaps
 from gisthoming.heading import HeadingSearch, Window, path_windows, search_heading
-from gisthoming.localize import Localization, local_window, localize
+from gisthoming.localize import Localization, localize
 from gisthoming.preprocess import Crop, working_image
 from gisthoming.route import Route
 
@@ -216,6 +216,10 @@ class Repeater:
         self.windows: tuple[Window, ...] = path_windows(
             cfg.image.width, t.window[0], t.path_offsets, self.config.repeat.max_shift_px
         )
+        # Paths agree if their taught-frame positions are within the span of a local window.
+        span = self.config.repeat.window_behind + self.config.repeat.window_ahead + 1
+        per_segment = float(np.median([route.n_frames / p.n_segments for p in route.paths]))
+        self._recover_tolerance = max(1.0, span * per_segment)
         self.reset(start_segment)
 
     def reset(self, segment: int = 0) -> None:
@@ -253,15 +257,17 @@ class Repeater:
         if maps.blank:
             locs = [Localization(i, i, np.zeros(1)) for i in before]
         else:
+            descriptors = []
             for p, (path, w) in enumerate(zip(paths, windows, strict=True)):
-                i = before[p]
-                lo, hi = local_window(path, i, rcfg.window_behind, rcfg.window_ahead)
-                own = searches[p].offset
-                shift = np.full(hi - lo, fused if rcfg.localize_at == "fused" else own)
-                lefts = np.clip(w.left + np.round(shift).astype(np.int64),
-                                w.search_lefts[0], w.search_lefts[-1])
-                descriptors = maps.descriptors(lefts, w.width)
-                locs.append(localize(descriptors, path, i, rcfg.window_behind, rcfg.window_ahead))
+                shift = fused if rcfg.localize_at == "fused" else searches[p].offset
+                left = int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1]))
+                descriptors.append(maps.descriptor(left, w.width))
+                locs.append(
+                    localize(descriptors[-1], path, before[p], rcfg.window_behind,
+                             rcfg.window_ahead)
+                )
+            if rcfg.recover:
+                locs = self._recover(locs, descriptors)
             self.segments = [loc.segment for loc in locs]
             # 3. Heading against the keyframe of the segment each path is now in.
             if rcfg.refine_heading:
@@ -310,6 +316,38 @@ class Repeater:
         )
         self.frame += 1
         return result
+
+    def _recover(
+        self, locs: list[Localization], descriptors: list[FloatArray]
+    ) -> list[Localization]:
+        """Let each path also look where the other paths are.
+
+        Positions are compared on the taught frame timeline. For a path whose position is
+        further than ``tolerance`` frames from another path's, the local window around the
+        other path's position is scored too, and the path moves there only if its own
+        descriptor is reconstructed better there than at its current place. An independent
+        path that has lost its place never finds it again inside its own window [i-1, i+4]
+        (the thesis's tight-course failure); a path that is right stays, whatever the others do.
+        """
+        paths = self.route.paths
+        if len(paths) < 2:
+            return locs
+        rcfg = self.config.repeat
+        pos = [int(p.start_frames[loc.segment]) for p, loc in zip(paths, locs, strict=True)]
+        out = list(locs)
+        for p, path in enumerate(paths):
+            best = out[p]
+            best_sim = float(best.similarity[best.segment - best.first])
+            for q in range(len(paths)):
+                if q == p or abs(pos[q] - pos[p]) <= self._recover_tolerance:
+                    continue
+                seg = int(np.searchsorted(path.start_frames, pos[q], side="right") - 1)
+                alt = localize(descriptors[p], path, seg, rcfg.window_behind, rcfg.window_ahead)
+                alt_sim = float(alt.similarity[alt.segment - alt.first])
+                if alt_sim > best_sim:
+                    best, best_sim = alt, alt_sim
+            out[p] = best
+        return out
 
     def _fuse(self, searches: list[HeadingSearch]) -> float:
         """Fused heading offset in working-image pixels."""

@@ -349,3 +349,60 @@ def test_corridor_query(corridor_route: Route, shared_dir: Callable[..., Path]) 
         f"{max(r.progress for r in results):.3f}, finished {final.finished}, "
         f"segments {[p.segment for p in final.paths]} of {list(corridor_route.segments)}"
     )
+
+
+def test_corridor_query_reaches_the_end(
+    corridor_route: Route, shared_dir: Callable[..., Path]
+) -> None:
+    """The laterally offset query run is followed to the end, in step with the ground truth.
+
+    The Corridor frames are one place each (one frame per segment), so a path's segment is the
+    reference frame it matches; the ground truth pairs query q with reference q-2..q+2.
+    """
+    results = _run(corridor_route, _corridor(shared_dir, "query"))
+    assert results[-1].finished
+    segs = np.array([[p.segment for p in r.paths] for r in results])
+    err = np.abs(segs - np.arange(len(results))[:, None])
+    assert np.median(err) <= 2
+
+
+def test_recovery_is_what_keeps_the_query_on_track(
+    corridor_route: Route, shared_dir: Callable[..., Path]
+) -> None:
+    """Without recovery (the thesis's independent paths) a path loses its place for good."""
+    frames = _corridor(shared_dir, "query")
+    on = _run(corridor_route, frames)
+    off = _run(corridor_route, frames, repeat=RepeatConfig(recover=False))
+    assert on[-1].progress > off[-1].progress
+    assert not off[-1].finished
+
+
+def test_thesis_algorithm_on_the_taught_frames_runs(
+    corridor_route: Route, shared_dir: Callable[..., Path]
+) -> None:
+    """Algorithm 2 as printed (localization at each path's own offset, heading from the previous
+    segment, independent paths) stays available and produces sane output."""
+    thesis = RepeatConfig(localize_at="path", refine_heading=False, recover=False)
+    results = _run(corridor_route, _corridor(shared_dir, "ref"), repeat=thesis)
+    for r in results:
+        _assert_finite(r)
+    assert results[0].paths[0].segment == 0
+
+
+@pytest.mark.parametrize("recover", [True, False])
+def test_a_lost_path_finds_the_others(
+    recover: bool, route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    """Put path 1 far behind the other two; recovery brings it to them, independence does not."""
+    frames = synthetic_runs[0].frames
+    k = len(frames) - 10
+    rep = Repeater(route, repeat=RepeatConfig(recover=recover))
+    place = [int(np.searchsorted(p.start_frames, k, side="right") - 1) for p in route.paths]
+    rep.segments = [place[0], 0, place[2]]
+    result = rep.step(frames[k])
+    pairs = zip(route.paths, result.paths, strict=True)
+    taught = [int(p.start_frames[r.segment]) for p, r in pairs]
+    if recover:
+        assert abs(taught[1] - k) <= 3
+    else:
+        assert taught[1] < k - 10

@@ -80,7 +80,8 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: b
     """Run the demo, writing into ``out``; return 0 if the repeat finished.
 
     ``thesis=True`` repeats with Algorithm 2 as printed (each path localized at its own best
-    offset, heading from the segment before localization) instead of gisthoming's defaults.
+    offset, heading from the segment before localization, independent paths) instead of
+    gisthoming's defaults.
     """
     from tqdm import tqdm
 
@@ -100,7 +101,9 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: b
     n_bytes = save_route(route, route_path)
     repeat_cfg = route.config.repeat
     if thesis:
-        repeat_cfg = dataclasses.replace(repeat_cfg, localize_at="path", refine_heading=False)
+        repeat_cfg = dataclasses.replace(
+            repeat_cfg, localize_at="path", refine_heading=False, recover=False
+        )
     repeater = Repeater(route, repeat=repeat_cfg)
     results = []
     with (out / "repeat.jsonl").open("w") as log:

@@ -419,7 +419,7 @@ class GistMaps:
                 means, energy = self._cell_means(int(widths[c]))
                 num += (keys[c] @ means)[idx[c]]
                 den += energy[idx[c]]
-        sim = num / np.sqrt(np.maximum(den, _EPS))
+        sim = np.clip(num / np.sqrt(np.maximum(den, _EPS)), -1.0, 1.0)  # float32 rounding
         return np.asarray(sim, dtype=np.float32)
 
 

@@ -93,6 +93,23 @@ def test_similarity_curve_is_brute_force_cosine(
     assert own[150] == pytest.approx(1.0, abs=1e-5)
 
 
+@pytest.mark.parametrize("window_width", [300, 97])
+def test_similarity_curves_match_one_at_a_time(
+    window_width: int, synthetic_runs: tuple[SyntheticRun, SyntheticRun], fast: GistExtractor
+) -> None:
+    teach_frames, repeat_frames = synthetic_runs[0].frames, synthetic_runs[1].frames
+    keys = np.stack(
+        [_maps(fast, teach_frames[k]).descriptor(150, window_width) for k in (5, 9, 30)]
+    )
+    maps = _maps(fast, repeat_frames[12])
+    lefts = np.array([120, 121, 140, 160, 3, 600 - window_width], dtype=np.int64)
+    many = maps.similarity_curves(keys, lefts, window_width)
+    assert many.shape == (3, len(lefts))
+    for key, row in zip(keys, many, strict=True):
+        np.testing.assert_allclose(row, maps.similarity_curve(key, lefts, window_width), atol=1e-5)
+    assert np.ptp(many) > 0.01
+
+
 def test_descriptor_is_normalised_480(
     fast: GistExtractor, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
 ) -> None:

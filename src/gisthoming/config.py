@@ -186,6 +186,10 @@ class RepeatConfig:
     for the current keyframe (``"path"``, Algorithm 2). Forward motion pushes the side windows'
     own best offsets outwards, towards the view of the keyframe being left, which biases
     Algorithm 2's localization backwards; the fused offset cancels that to first order.
+    ``"aligned"`` (default) goes one step further: each candidate segment is compared at its
+    own best alignment, found by its keyframe within ``align_px`` pixels of the fused heading,
+    so a segment further along the route is not judged through a window aligned to the
+    segment being left.
     ``recover`` lets a path whose place along the route disagrees with another path's also
     score the segments around that other place, and move there if they explain its view
     better (see :meth:`gisthoming.repeat.Repeater._recover`); False = the thesis's
@@ -200,7 +204,8 @@ class RepeatConfig:
     finish_rule: FinishRule = "all"
     refine_heading: bool = True
     recover: bool = True
-    localize_at: Literal["fused", "path"] = "fused"
+    localize_at: Literal["aligned", "fused", "path"] = "aligned"
+    align_px: int = 16
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -214,8 +219,12 @@ class RepeatConfig:
             raise ConfigError(f"repeat.finish_segments must be >= 0, got {self.finish_segments}")
         if self.finish_rule not in ("all", "majority", "any"):
             raise ConfigError(f"repeat.finish_rule: unknown rule {self.finish_rule!r}")
-        if self.localize_at not in ("fused", "path"):
-            raise ConfigError(f"repeat.localize_at must be fused or path, got {self.localize_at!r}")
+        if self.localize_at not in ("aligned", "fused", "path"):
+            raise ConfigError(
+                f"repeat.localize_at must be aligned, fused or path, got {self.localize_at!r}"
+            )
+        if self.align_px < 0:
+            raise ConfigError(f"repeat.align_px must be >= 0, got {self.align_px}")
 
 
 @dataclass(frozen=True)

@@ -422,6 +422,43 @@ class GistMaps:
         sim = np.clip(num / np.sqrt(np.maximum(den, _EPS)), -1.0, 1.0)  # float32 rounding
         return np.asarray(sim, dtype=np.float32)
 
+    def similarity_curves(
+        self, keyframes: FloatArray, lefts: IntArray, window_width: int
+    ) -> FloatArray:
+        """Cosine similarity of several keyframes to the windows at a few left edges.
+
+        Cheaper than :meth:`similarity_curve` per keyframe when ``lefts`` is short: only the
+        cells those windows use are read.
+
+        Parameters
+        ----------
+        keyframes : ndarray, shape (n, D)
+            L2-normalised descriptors.
+        lefts : ndarray of int, shape (m,)
+        window_width : int
+
+        Returns
+        -------
+        ndarray of float32, shape (n, m)
+        """
+        if self.blank:
+            return np.zeros((len(keyframes), len(lefts)), dtype=np.float32)
+        n_cols, n_rows = self.grid
+        rel = self.cell_edges(0, window_width)
+        widths = np.diff(rel)
+        f = self.integral.shape[0]
+        keys = keyframes.reshape(len(keyframes), f, n_cols, n_rows).transpose(0, 2, 1, 3)
+        keys = keys.reshape(len(keyframes), -1)  # (n, C*F*R), column-major over cells
+        cells = np.empty((n_cols, f * n_rows, len(lefts)), dtype=np.float32)
+        den = np.zeros(len(lefts), dtype=np.float64)
+        for c in range(n_cols):
+            means, energy = self._cell_means(int(widths[c]))
+            cells[c] = means[:, lefts + rel[c]]
+            den += energy[lefts + rel[c]]
+        num = keys @ cells.reshape(-1, len(lefts))
+        sim = np.clip(num / np.sqrt(np.maximum(den, _EPS))[None, :], -1.0, 1.0)
+        return np.asarray(sim, dtype=np.float32)
+
 
 @functools.lru_cache(maxsize=64)
 def _cell_offsets(n_cols: int, window_width: int) -> IntArray:

@@ -33,7 +33,7 @@ from gisthoming.config import Config, ControlConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, steer
 from gisthoming.gist import GistExtractor, GistMaps
 from gisthoming.heading import HeadingSearch, Window, path_windows, search_heading
-from gisthoming.localize import Localization, localize
+from gisthoming.localize import Localization, local_window, localize
 from gisthoming.preprocess import Crop, working_image
 from gisthoming.route import Route
 
@@ -257,17 +257,15 @@ class Repeater:
         if maps.blank:
             locs = [Localization(i, i, np.zeros(1)) for i in before]
         else:
-            descriptors = []
-            for p, (path, w) in enumerate(zip(paths, windows, strict=True)):
-                shift = fused if rcfg.localize_at == "fused" else searches[p].offset
-                left = int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1]))
-                descriptors.append(maps.descriptor(left, w.width))
-                locs.append(
-                    localize(descriptors[-1], path, before[p], rcfg.window_behind,
-                             rcfg.window_ahead)
+            lefts = []
+            for p, w in enumerate(windows):
+                shift = fused if rcfg.localize_at != "path" else searches[p].offset
+                lefts.append(
+                    int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1]))
                 )
+                locs.append(self._localize(maps, p, before[p], lefts[p]))
             if rcfg.recover:
-                locs = self._recover(locs, descriptors)
+                locs = self._recover(locs, maps, lefts)
             self.segments = [loc.segment for loc in locs]
             # 3. Heading against the keyframe of the segment each path is now in.
             if rcfg.refine_heading:
@@ -317,8 +315,27 @@ class Repeater:
         self.frame += 1
         return result
 
+    def _localize(self, maps: GistMaps, p: int, i: int, left: int) -> Localization:
+        """Localize path p around segment i with its window at ``left``.
+
+        With ``localize_at="aligned"`` every candidate segment is compared at its own best
+        alignment within ``align_px`` of ``left`` (found by its keyframe).
+        """
+        rcfg = self.config.repeat
+        path, w = self.route.paths[p], self.windows[p]
+        if rcfg.localize_at != "aligned":
+            d = maps.descriptor(left, w.width)
+            return localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
+        lo, hi = local_window(path, i, rcfg.window_behind, rcfg.window_ahead)
+        r = rcfg.align_px
+        lefts = np.arange(max(int(w.search_lefts[0]), left - r),
+                          min(int(w.search_lefts[-1]), left + r) + 1)
+        sims = maps.similarity_curves(path.keyframes[lo:hi], lefts, w.width)
+        d = maps.descriptors(lefts[np.argmax(sims, axis=1)], w.width)
+        return localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
+
     def _recover(
-        self, locs: list[Localization], descriptors: list[FloatArray]
+        self, locs: list[Localization], maps: GistMaps, lefts: list[int]
     ) -> list[Localization]:
         """Let each path also look where the other paths are.
 
@@ -332,7 +349,6 @@ class Repeater:
         paths = self.route.paths
         if len(paths) < 2:
             return locs
-        rcfg = self.config.repeat
         pos = [int(p.start_frames[loc.segment]) for p, loc in zip(paths, locs, strict=True)]
         out = list(locs)
         for p, path in enumerate(paths):
@@ -342,7 +358,7 @@ class Repeater:
                 if q == p or abs(pos[q] - pos[p]) <= self._recover_tolerance:
                     continue
                 seg = int(np.searchsorted(path.start_frames, pos[q], side="right") - 1)
-                alt = localize(descriptors[p], path, seg, rcfg.window_behind, rcfg.window_ahead)
+                alt = self._localize(maps, p, seg, lefts[p])
                 alt_sim = float(alt.similarity[alt.segment - alt.first])
                 if alt_sim > best_sim:
                     best, best_sim = alt, alt_sim

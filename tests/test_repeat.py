@@ -203,8 +203,10 @@ def test_reset(route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) 
         RepeatConfig(localize_at="path", refine_heading=False),
         RepeatConfig(fusion="weighted_median"),
         RepeatConfig(fusion="centre", finish_rule="majority"),
+        RepeatConfig(localize_at="fused"),
+        RepeatConfig(recover=False),
     ],
-    ids=["path", "thesis-order", "path+thesis-order", "median", "centre"],
+    ids=["path", "thesis-order", "path+thesis-order", "median", "centre", "fused", "no-recover"],
 )
 def test_config_options_run(
     repeat: RepeatConfig, route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]

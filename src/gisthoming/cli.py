@@ -352,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--curves", action="store_true", help="include similarity curves in --jsonl")
     r.add_argument("--json-summary", action="store_true", help="print the summary as JSON")
     r.add_argument("--fusion", choices=("weighted_mean", "weighted_median", "centre"))
-    r.add_argument("--localize-at", choices=("fused", "path"),
+    r.add_argument("--localize-at", choices=("aligned", "fused", "path"),
                    help="window position for localization (path = thesis Algorithm 2)")
     r.add_argument("--no-refine", action="store_true",
                    help="heading from the segment before localization (thesis order)")

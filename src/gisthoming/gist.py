@@ -374,7 +374,7 @@ class GistMaps:
         if edges.min() < 0 or edges.max() > self.width:
             raise ValueError(f"window edges {edges.min()}..{edges.max()} leave the working image")
         vals = self.integral[:, :, edges]  # (F, R, n, C + 1)
-        cells = np.diff(vals, axis=3) * (1.0 / np.diff(rel)).astype(np.float32)
+        cells = (vals[..., 1:] - vals[..., :-1]) * _inverse_widths(self.grid[0], window_width)
         d = np.ascontiguousarray(cells.transpose(2, 0, 3, 1)).reshape(len(edges), -1)
         norm = np.linalg.norm(d, axis=1, keepdims=True)
         return np.where(norm > _EPS, d / np.maximum(norm, _EPS), 0.0).astype(np.float32)
@@ -397,30 +397,58 @@ class GistMaps:
         ndarray of float32, shape (n,)
             0 for a blank image.
         """
+        return self.search_curves(keyframe[None, :], [lefts], window_width)[0]
+
+    def search_curves(
+        self, keyframes: FloatArray, lefts: list[IntArray], window_width: int
+    ) -> list[FloatArray]:
+        """Similarity curves of several keyframes, each over its own left edges, in one pass.
+
+        Parameters
+        ----------
+        keyframes : ndarray, shape (P, D)
+            L2-normalised descriptors (e.g. the current keyframe of every path).
+        lefts : list of P ndarrays of int
+            The left edges searched for each keyframe.
+        window_width : int
+
+        Returns
+        -------
+        list of P ndarrays of float32
+            ``out[p][j]`` = cosine similarity of ``keyframes[p]`` to the window at
+            ``lefts[p][j]``; 0 for a blank image.
+        """
         if self.blank:
-            return np.zeros(len(lefts), dtype=np.float32)
+            return [np.zeros(len(x), dtype=np.float32) for x in lefts]
         n_cols, n_rows = self.grid
         rel = self.cell_edges(0, window_width)
         widths = np.diff(rel)
         f = self.integral.shape[0]
-        # keys[c] = the keyframe's entries of grid column c, in the (filter, row) order of
+        p = len(keyframes)
+        # keys[p, c] = keyframe p's entries of grid column c, in the (filter, row) order of
         # the integral image rows.
-        keys = keyframe.reshape(f, n_cols, n_rows).transpose(1, 0, 2).reshape(n_cols, -1)
-        idx = lefts[None, :] + rel[:-1, None]  # (C, n) left edge of each cell
+        keys = keyframes.reshape(p, f, n_cols, n_rows).transpose(0, 2, 1, 3).reshape(p, n_cols, -1)
+        cols = np.arange(n_cols)[:, None]
+        out = []
         if np.all(widths == widths[0]):
             means, energy = self._cell_means(int(widths[0]))
-            q = keys @ means  # (C, W + 1 - w): each column's dot product at every position
-            num = np.take_along_axis(q, idx, axis=1).sum(axis=0, dtype=np.float64)
-            den = energy[idx].sum(axis=0, dtype=np.float64)
+            q = (keys.reshape(p * n_cols, -1) @ means).reshape(p, n_cols, -1)  # every position
+            for k, x in enumerate(lefts):
+                idx = x[None, :] + rel[:-1, None]  # (C, n) left edge of each cell
+                num = q[k][cols, idx].sum(axis=0, dtype=np.float64)
+                den = energy[idx].sum(axis=0, dtype=np.float64)
+                out.append(num / np.sqrt(np.maximum(den, _EPS)))
         else:
-            num = np.zeros(len(lefts), dtype=np.float64)
-            den = np.zeros(len(lefts), dtype=np.float64)
-            for c in range(n_cols):
-                means, energy = self._cell_means(int(widths[c]))
-                num += (keys[c] @ means)[idx[c]]
-                den += energy[idx[c]]
-        sim = np.clip(num / np.sqrt(np.maximum(den, _EPS)), -1.0, 1.0)  # float32 rounding
-        return np.asarray(sim, dtype=np.float32)
+            for k, x in enumerate(lefts):
+                num = np.zeros(len(x), dtype=np.float64)
+                den = np.zeros(len(x), dtype=np.float64)
+                for c in range(n_cols):
+                    means, energy = self._cell_means(int(widths[c]))
+                    num += (keys[k, c] @ means)[x + rel[c]]
+                    den += energy[x + rel[c]]
+                out.append(num / np.sqrt(np.maximum(den, _EPS)))
+        # Clip: float32 rounding can take a perfect match a hair above 1.
+        return [np.asarray(np.clip(o, -1.0, 1.0), dtype=np.float32) for o in out]
 
     def similarity_curves(
         self, keyframes: FloatArray, lefts: IntArray, window_width: int
@@ -458,6 +486,14 @@ class GistMaps:
         num = keys @ cells.reshape(-1, len(lefts))
         sim = np.clip(num / np.sqrt(np.maximum(den, _EPS))[None, :], -1.0, 1.0)
         return np.asarray(sim, dtype=np.float32)
+
+
+@functools.lru_cache(maxsize=64)
+def _inverse_widths(n_cols: int, window_width: int) -> FloatArray:
+    """1 / width of each of the ``n_cols`` cells across a window."""
+    inv = (1.0 / np.diff(_cell_offsets(n_cols, window_width))).astype(np.float32)
+    inv.flags.writeable = False
+    return inv
 
 
 @functools.lru_cache(maxsize=64)

@@ -88,6 +88,18 @@ class HeadingSearch:
     at_edge: bool
 
 
+def search_headings(
+    maps: GistMaps, keyframes: list[FloatArray], windows: list[Window]
+) -> list[HeadingSearch]:
+    """:func:`search_heading` for several (keyframe, window) pairs of equal window width."""
+    if len({w.width for w in windows}) != 1:
+        return [search_heading(maps, k, w) for k, w in zip(keyframes, windows, strict=True)]
+    curves = maps.search_curves(
+        np.stack(keyframes), [w.search_lefts for w in windows], windows[0].width
+    )
+    return [_best(c, w.offsets) for c, w in zip(curves, windows, strict=True)]
+
+
 def search_heading(maps: GistMaps, keyframe: FloatArray, window: Window) -> HeadingSearch:
     """Slide ``window`` across ``maps`` and find where it best matches ``keyframe``.
 
@@ -104,7 +116,11 @@ def search_heading(maps: GistMaps, keyframe: FloatArray, window: Window) -> Head
     HeadingSearch
     """
     sim = maps.similarity_curve(keyframe, window.search_lefts, window.width)
-    offsets = window.offsets
+    return _best(sim, window.offsets)
+
+
+def _best(sim: FloatArray, offsets: IntArray) -> HeadingSearch:
+    """Peak, sub-pixel offset, weight and edge flag of one similarity curve."""
     if sim.size == 0:
         return HeadingSearch(offsets, sim, 0.0, 0.0, 0.0, False)
     best = int(np.argmax(sim))

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from gisthoming.config import Config, ControlConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, steer
 from gisthoming.gist import GistExtractor, GistMaps
-from gisthoming.heading import HeadingSearch, Window, path_windows, search_heading
+from gisthoming.heading import HeadingSearch, Window, path_windows, search_headings
 from gisthoming.localize import Localization, local_window, localize
 from gisthoming.preprocess import Crop, working_image
 from gisthoming.route import Route
@@ -246,10 +246,9 @@ class Repeater:
         paths, windows = self.route.paths, self.windows
         before = list(self.segments)
         # 1. Heading search of every path against its current keyframe.
-        searches = [
-            search_heading(maps, path.keyframes[i], w)
-            for path, w, i in zip(paths, windows, before, strict=True)
-        ]
+        searches = search_headings(
+            maps, [path.keyframes[i] for path, i in zip(paths, before, strict=True)], list(windows)
+        )
         fused = self._fuse(searches)
         # 2. Localization of every path with its window at the fused heading (or, as in
         #    Algorithm 2, at the path's own best offset).
@@ -268,10 +267,15 @@ class Repeater:
                 locs = self._recover(locs, maps, lefts)
             self.segments = [loc.segment for loc in locs]
             # 3. Heading against the keyframe of the segment each path is now in.
-            if rcfg.refine_heading:
-                for p, (path, w) in enumerate(zip(paths, windows, strict=True)):
-                    if self.segments[p] != before[p]:
-                        searches[p] = search_heading(maps, path.keyframes[self.segments[p]], w)
+            moved = [p for p in range(len(paths)) if self.segments[p] != before[p]]
+            if rcfg.refine_heading and moved:
+                again = search_headings(
+                    maps,
+                    [paths[p].keyframes[self.segments[p]] for p in moved],
+                    [windows[p] for p in moved],
+                )
+                for p, s in zip(moved, again, strict=True):
+                    searches[p] = s
         heading_segments = self.segments if rcfg.refine_heading else before
         fused = self._fuse(searches) if rcfg.refine_heading else fused
         heading_px = 0.0 if maps.blank else fused / crop.scale

@@ -40,7 +40,7 @@ class ImageConfig:
     The frame is reduced to grey by the mean of its colour channels (as LMgist does, not luma),
     scaled by one factor so that it covers ``width x height`` (the thesis: 640x480 -> 600x450),
     and a band of ``height`` rows is cut out at ``crop_center`` (0 = top, 0.5 = middle,
-    1 = bottom; with the defaults, input rows 106.7-320 of a 640x480 frame). If the scaled frame
+    1 = bottom; with the defaults, input rows 134-346 of a 640x480 frame). If the scaled frame
     is wider than ``width`` (aspect > 3:1 by default), the middle ``width`` columns are kept.
     """
 

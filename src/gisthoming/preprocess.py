@@ -2,9 +2,10 @@
 
 Procedure (:class:`~gisthoming.config.ImageConfig`): the frame is scaled by one factor so that
 it covers ``width x height`` (for 640x480 -> 600x200 the factor is 0.9375, the frame becomes
-600x450), then a band of ``height`` rows is cut at ``crop_center`` (default: the middle, input
-rows 106.7-320), and the middle ``width`` columns if the scaled frame is wider. Only the input
-band that survives the crop is resized. Colour is reduced to grey by the channel mean, as
+600x450), then a band of ``height`` rows is cut at ``crop_center`` (default: the middle), and
+the middle ``width`` columns if the scaled frame is wider. Only the input band that survives
+the crop is resized: for 640x480, input rows 134-346 (213 rows, rounded to whole pixels) and
+all 640 columns become the 600x200 working image. Colour is reduced to grey by the channel mean, as
 LMgist does.
 """
 

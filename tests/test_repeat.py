@@ -168,6 +168,7 @@ def test_black_frame_mid_run(
     black = repeater.step(np.zeros_like(frames[0]))
     assert black.blank and black.confidence == 0.0
     assert black.heading_px == 0.0 and black.command.angular == 0.0
+    assert black.command.linear == 0.0  # no information: stop, do not drive on blind
     assert [p.segment for p in black.paths] == segments
     assert repeater.segments == segments
     assert black.frame == 30
@@ -180,6 +181,7 @@ def test_black_frame_mid_run(
     assert not any(r.blank for r in after)
     assert max(r.segment for r in after) > black.segment
     assert after[-1].confidence > 0
+    assert after[-1].command.linear > 0
 
 
 def test_reset(route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:

@@ -101,7 +101,7 @@ class RepeatResult:
     blank : bool
         The frame was constant (e.g. black); the state did not change.
     command : Command
-        Velocity command (zero when finished).
+        Velocity command (zero when finished or on a blank frame).
     """
 
     frame: int
@@ -302,7 +302,8 @@ class Repeater:
             ]
             need = {"all": len(near_end), "majority": len(near_end) // 2 + 1, "any": 1}
             self.finished = sum(near_end) >= need[rcfg.finish_rule]
-        command = steer(heading_rad, self.config.control, stop=self.finished)
+        # A blank frame (black, covered lens) carries no information: stop rather than drive on.
+        command = steer(heading_rad, self.config.control, stop=self.finished or maps.blank)
         segs = sorted(r.segment for r in results)
         result = RepeatResult(
             frame=self.frame,

@@ -76,3 +76,5 @@ __all__ = [
     "steer",
     "teach",
 ]
+
+from gisthoming import bag as _bag  # noqa: F401  (registers the bag: frame source)

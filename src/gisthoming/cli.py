@@ -333,7 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"gisthoming {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    sources = "a folder of images (sorted by name), a video file, or camera:N"
+    sources = "a folder of images (sorted by name), a video file, camera:N, or bag:PATH[#TOPIC]"
     t = sub.add_parser("teach", help="build a route from frames", description=cmd_teach.__doc__)
     t.add_argument("source", help=sources)
     t.add_argument("-o", "--output", required=True, help="route file to write (e.g. hall.route)")
@@ -386,6 +386,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "offset, heading from the previous segment)")
     d.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
+
+    from gisthoming.ros2.cli import add_subcommand as add_ros2_subcommand
+
+    add_ros2_subcommand(sub)
     return p
 
 

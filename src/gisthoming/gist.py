@@ -475,8 +475,11 @@ class GistMaps:
         rel = self.cell_edges(0, window_width)
         widths = np.diff(rel)
         f = self.integral.shape[0]
-        keys = keyframes.reshape(len(keyframes), f, n_cols, n_rows).transpose(0, 2, 1, 3)
-        keys = keys.reshape(len(keyframes), -1)  # (n, C*F*R), column-major over cells
+        keys = (
+            keyframes.reshape(len(keyframes), f, n_cols, n_rows)
+            .transpose(0, 2, 1, 3)
+            .reshape(len(keyframes), -1)
+        )  # (n, C*F*R), grid column by grid column
         cells = np.empty((n_cols, f * n_rows, len(lefts)), dtype=np.float32)
         den = np.zeros(len(lefts), dtype=np.float64)
         for c in range(n_cols):

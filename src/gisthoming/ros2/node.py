@@ -1,0 +1,517 @@
+"""The gisthoming ROS 2 node: teach a route from a camera topic, or repeat it on ``/cmd_vel``.
+
+Modes (parameter ``mode``):
+
+* ``teach`` -- subscribes to the camera, feeds every frame to a :class:`~gisthoming.Teacher`;
+  the ``std_srvs/srv/Trigger`` service ``~/save`` (and the node's shutdown) writes the route
+  atomically to the ``route`` parameter's path and answers with the segment counts and bytes.
+  Teaching goes on after a save; a later save writes the longer route.
+* ``repeat`` -- loads ``route`` and, for every camera frame, publishes a
+  ``geometry_msgs/msg/Twist`` on ``/cmd_vel`` (``linear.x`` = forward speed, ``angular.z`` =
+  steering, positive = left, REP 103) and a status on ``/gisthoming/status``.
+
+Safety in repeat mode: the Twist is zero when the route is finished, when the frame's confidence
+is below ``min_confidence`` ("lost"), and, from a steady-clock timer, whenever no fresh image
+was accepted for ``image_timeout`` seconds (also before the first image). A frame whose header
+stamp is older than ``image_timeout`` by the node's clock is dropped (a zero stamp is taken as
+fresh); the subscription keeps only the newest frame (sensor-data QoS, depth 1; best effort
+unless ``image_reliability`` is ``reliable``), so frames that queue while one is processed are
+skipped, never driven on late. The node publishes a zero
+Twist when it shuts down.
+
+Status (``std_msgs/msg/String``, one JSON object per processed frame). Repeat mode::
+
+    {"mode": "repeat", "frame": 12, "stamp": 1712.5, "segment": 3, "segments": [3, 3, 4],
+     "progress": 0.25, "heading_px": 4.2, "heading_rad": 0.0131, "confidence": 0.83,
+     "finished": false, "lost": false, "blank": false, "linear": 0.3, "angular": -0.0131,
+     "processing_ms": 4.1, "dropped": 0}
+
+``frame`` counts the frames the route follower processed, ``stamp`` is the image's header stamp
+(s), ``segment`` the median of the paths' ``segments``, ``linear``/``angular`` the Twist
+actually published (zero when finished or lost), ``dropped`` the stale frames skipped so far.
+Teach mode: ``{"mode": "teach", "frame", "stamp", "segments", "new_segment", "blank",
+"processing_ms"}``.
+
+Parameters: those of :data:`gisthoming.ros2.params.NODE_PARAMETERS` plus every
+:class:`~gisthoming.Config` value as ``section.key`` (:mod:`gisthoming.ros2.params`). In repeat
+mode the route fixes ``image.*``, ``gist.*`` and ``teach.*`` (their defaults are the route's;
+other values are ignored with a warning), and ``repeat.*``, ``control.*``, ``min_confidence``
+and ``image_timeout`` may also be changed while the node runs (``ros2 param set``).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    QoSHistoryPolicy,
+    QoSProfile,
+    QoSReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from rclpy.time import Time
+from sensor_msgs.msg import CompressedImage, Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from gisthoming.config import Config
+from gisthoming.errors import ConfigError, GisthomingError
+from gisthoming.repeat import Repeater, RepeatResult
+from gisthoming.ros2.convert import compressed_from_msg, image_from_msg
+from gisthoming.ros2.params import (
+    NODE_PARAMETERS,
+    REPEAT_SECTIONS,
+    changed_route_parameters,
+    config_from_parameters,
+    config_parameters,
+)
+from gisthoming.route import Route
+from gisthoming.routefile import load_route, save_route
+from gisthoming.sources import ImageArray
+from gisthoming.teach import Teacher
+
+STATUS_TOPIC = "/gisthoming/status"
+CMD_VEL_TOPIC = "/cmd_vel"
+_FIXED_AT_START = ("mode", "route", "image_topic", "image_transport", "image_reliability")
+
+
+def sensor_qos(*, reliable: bool = False) -> QoSProfile:
+    """Sensor-data QoS (best effort, volatile) keeping only the newest frame.
+
+    ``reliable=True`` asks for a reliable connection instead (it then connects to reliable
+    publishers only; see the README on large frames between processes).
+    """
+    qos = copy.copy(qos_profile_sensor_data)
+    qos.history = QoSHistoryPolicy.KEEP_LAST
+    qos.depth = 1
+    if reliable:
+        qos.reliability = QoSReliabilityPolicy.RELIABLE
+    return qos
+
+
+class GisthomingNode(Node):
+    """Teach or repeat a gisthoming route over ROS 2 topics (see the module docstring).
+
+    Parameters
+    ----------
+    node_name : str
+        Default ``gisthoming``.
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``, ``parameter_overrides``,
+        ``cli_args``, ``namespace``, ...).
+
+    Raises
+    ------
+    GisthomingError
+        A bad parameter value, or a route file that cannot be read (the message is also logged).
+    """
+
+    def __init__(self, node_name: str = "gisthoming", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        try:
+            self._setup()
+        except GisthomingError as exc:
+            self.get_logger().fatal(str(exc))
+            self.destroy_node()
+            raise
+
+    # --- set-up -----------------------------------------------------------------------------
+
+    def _setup(self) -> None:
+        self._declare_node_parameters()
+        route: Route | None = None
+        if self.mode == "repeat":
+            route = load_route(self.route_path)
+            base = route.config
+        else:
+            if not self.route_path.parent.is_dir():
+                folder = self.route_path.parent
+                raise ConfigError(f"parameter route: folder {folder} does not exist")
+            base = Config()
+        self.config = self._declare_config(base, route)
+        self.teacher: Teacher | None = None
+        self.repeater: Repeater | None = None
+        self.frames = 0
+        self.dropped = 0
+        self.processing_ms: list[float] = []
+        self._segments: list[int] = []
+        self._lost = self._finished = self._timed_out = False
+        self._last_accepted = time.monotonic()
+        self.status_pub = self.create_publisher(String, STATUS_TOPIC, 10)
+        if route is not None:
+            self._start_repeat(route)
+        else:
+            self.teacher = Teacher(self.config)
+            self._segments = [0] * self.config.teach.n_paths
+            self.save_srv = self.create_service(Trigger, "~/save", self._on_save)
+        self._subscribe()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        what = f"route {self.route_path}" + (
+            f" ({route.n_frames} frames, segments {', '.join(map(str, route.segments))})"
+            if route else ""
+        )
+        self.get_logger().info(
+            f"{self.mode} mode, {what}, camera {self.image_sub.topic_name} "
+            f"({self.transport}, {self._param('image_reliability')}), "
+            f"timeout {self.image_timeout} s"
+        )
+
+    def _declare_node_parameters(self) -> None:
+        for name, (default, text) in NODE_PARAMETERS.items():
+            descriptor = ParameterDescriptor(description=text, dynamic_typing=True)
+            self.declare_parameter(name, default, descriptor)  # typed by the checks below
+        for name in _FIXED_AT_START:
+            if not isinstance(self._param(name), str):
+                raise ConfigError(f"parameter {name} must be a string, got {self._param(name)!r}")
+        self.mode = str(self._param("mode"))
+        if self.mode not in ("teach", "repeat"):
+            raise ConfigError(f"parameter mode must be teach or repeat, got {self.mode!r}")
+        if not self._param("route"):
+            raise ConfigError("parameter route must name the route file")
+        self.route_path = Path(str(self._param("route"))).expanduser()
+        check = self._check_node_value
+        self.min_confidence = check("min_confidence", self._param("min_confidence"))
+        self.image_timeout = check("image_timeout", self._param("image_timeout"))
+
+    def _start_repeat(self, route: Route) -> None:
+        self.repeater = Repeater(route, repeat=self.config.repeat, control=self.config.control)
+        self.cmd_pub = self.create_publisher(Twist, CMD_VEL_TOPIC, 10)
+        period = max(0.01, min(0.1, self.image_timeout / 2))
+        self._watchdog = self.create_timer(
+            period, self._on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+
+    def _param(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _declare_config(self, base: Config, route: Route | None) -> Config:
+        dynamic = ParameterDescriptor(dynamic_typing=True)
+        values: dict[str, Any] = {}
+        for name, default in config_parameters(base).items():
+            values[name] = _plain(self.declare_parameter(name, default, dynamic).value)
+        if route is not None:
+            ignored = changed_route_parameters(values, route.config)
+            if ignored:
+                self.get_logger().warning(
+                    "ignored (fixed by the route, teach again to change them): "
+                    + ", ".join(f"{n}={values[n]!r}" for n in ignored)
+                )
+            values = {n: v for n, v in values.items() if n.partition(".")[0] in REPEAT_SECTIONS}
+        return config_from_parameters(values, base)
+
+    def _subscribe(self) -> None:
+        topic = str(self._param("image_topic"))
+        self.transport = str(self._param("image_transport"))
+        if self.transport == "raw":
+            msg_type: Any = Image
+        elif self.transport == "compressed":
+            msg_type = CompressedImage
+            topic = topic if topic.rstrip("/").endswith("/compressed") else f"{topic}/compressed"
+        else:
+            raise ConfigError(
+                f"parameter image_transport must be raw or compressed, got {self.transport!r}"
+            )
+        reliability = str(self._param("image_reliability"))
+        if reliability not in ("best_effort", "reliable"):
+            raise ConfigError(
+                f"parameter image_reliability must be best_effort or reliable, got {reliability!r}"
+            )
+        qos = sensor_qos(reliable=reliability == "reliable")
+        self.image_sub = self.create_subscription(msg_type, topic, self._on_image, qos)
+
+    @staticmethod
+    def _check_node_value(name: str, value: Any) -> float:
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if not number or not math.isfinite(value):
+            raise ConfigError(f"parameter {name} must be a number, got {value!r}")
+        if name == "min_confidence" and not 0.0 <= value <= 1.0:
+            raise ConfigError(f"parameter min_confidence must be in [0, 1], got {value}")
+        if name == "image_timeout" and value <= 0:
+            raise ConfigError(f"parameter image_timeout must be > 0 seconds, got {value}")
+        return float(value)
+
+    # --- parameters at run time -------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter[Any]]) -> SetParametersResult:
+        changes = {p.name: _plain(p.value) for p in params}
+        try:
+            fixed = [n for n in changes if n in _FIXED_AT_START]
+            config_changes = {n: v for n, v in changes.items() if "." in n}
+            route_fixed = [
+                n for n in config_changes
+                if self.repeater is None or n.partition(".")[0] not in REPEAT_SECTIONS
+            ]  # fmt: skip
+            if fixed or route_fixed:
+                raise ConfigError(
+                    f"{', '.join(fixed + route_fixed)} cannot change while the node runs"
+                    + (" (the route fixes it)" if route_fixed and self.repeater else "")
+                )
+            numbers = {
+                n: self._check_node_value(n, v)
+                for n, v in changes.items() if n in ("min_confidence", "image_timeout")
+            }  # fmt: skip
+            config = config_from_parameters(config_changes, self.config)
+        except GisthomingError as exc:
+            self.get_logger().error(f"parameter change refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.min_confidence = numbers.get("min_confidence", self.min_confidence)
+        self.image_timeout = numbers.get("image_timeout", self.image_timeout)
+        if config_changes and self.repeater is not None:
+            self._replace_repeater(config)
+        return SetParametersResult(successful=True)
+
+    def _replace_repeater(self, config: Config) -> None:
+        old = self.repeater
+        assert old is not None
+        new = Repeater(old.route, repeat=config.repeat, control=config.control)
+        new.segments, new.finished, new.frame = list(old.segments), old.finished, old.frame
+        self.repeater, self.config = new, config
+
+    # --- frames -----------------------------------------------------------------------------
+
+    def _stamp(self, msg: Any) -> tuple[float | None, float]:
+        """(header stamp in s or None when zero, age in s by the node clock; 0 when unknown)."""
+        stamp = msg.header.stamp
+        if stamp.sec == 0 and stamp.nanosec == 0:
+            return None, 0.0
+        now = self.get_clock().now()
+        age = (now - Time.from_msg(stamp, clock_type=now.clock_type)).nanoseconds * 1e-9
+        return stamp.sec + stamp.nanosec * 1e-9, age
+
+    def _decode(self, msg: Any) -> ImageArray | None:
+        what = f"frame on {self.image_sub.topic_name}"
+        try:
+            if isinstance(msg, CompressedImage):
+                return compressed_from_msg(msg, what)
+            return image_from_msg(msg, what)
+        except GisthomingError as exc:
+            self.get_logger().error(str(exc), throttle_duration_sec=5.0)
+            return None
+
+    def _on_image(self, msg: Any) -> None:
+        t0 = time.perf_counter()
+        stamp, age = self._stamp(msg)
+        if self.repeater is not None and age > self.image_timeout:
+            self.dropped += 1
+            self.get_logger().warning(
+                f"dropped a stale frame ({age:.3f} s old, timeout {self.image_timeout} s; "
+                "check the camera and node clocks)",
+                throttle_duration_sec=5.0,
+            )
+            return
+        image = self._decode(msg)
+        if image is None:
+            return
+        try:
+            if self.repeater is not None:
+                self._repeat_frame(image, stamp, t0)
+            else:
+                self._teach_frame(image, stamp, t0)
+        except GisthomingError as exc:
+            self.get_logger().error(f"frame skipped: {exc}", throttle_duration_sec=5.0)
+
+    def _repeat_frame(self, image: ImageArray, stamp: float | None, t0: float) -> None:
+        assert self.repeater is not None
+        result = self.repeater.step(image)
+        lost = not result.finished and result.confidence < self.min_confidence
+        twist = Twist()
+        if not (lost or result.finished):
+            twist.linear.x = float(result.command.linear)
+            twist.angular.z = float(result.command.angular)
+        self.cmd_pub.publish(twist)
+        self._last_accepted = time.monotonic()
+        self._timed_out = False
+        ms = (time.perf_counter() - t0) * 1000.0
+        self._note(ms)
+        self._log_transitions(result, lost)
+        status = repeat_status(result, lost=lost, twist=(twist.linear.x, twist.angular.z))
+        status.update(stamp=stamp, processing_ms=round(ms, 3), dropped=self.dropped)
+        self.status_pub.publish(String(data=json.dumps(status)))
+
+    def _teach_frame(self, image: ImageArray, stamp: float | None, t0: float) -> None:
+        assert self.teacher is not None
+        step = self.teacher.add(image, timestamp=stamp)
+        self._segments = [s + int(f) for s, f in zip(self._segments, step.new_segment, strict=True)]
+        ms = (time.perf_counter() - t0) * 1000.0
+        self._note(ms)
+        status = {
+            "mode": "teach", "frame": self.frames - 1, "stamp": stamp,
+            "segments": self._segments, "new_segment": any(step.new_segment),
+            "blank": step.blank, "processing_ms": round(ms, 3),
+        }  # fmt: skip
+        self.status_pub.publish(String(data=json.dumps(status)))
+
+    def _note(self, ms: float) -> None:
+        self.frames += 1
+        self.processing_ms.append(ms)
+        del self.processing_ms[:-1000]
+
+    def _log_transitions(self, result: RepeatResult, lost: bool) -> None:
+        log = self.get_logger()
+        if result.finished and not self._finished:
+            log.info(f"route finished at frame {result.frame}: stopping")
+        elif lost != self._lost:
+            if lost:
+                log.warning(
+                    f"lost (confidence {result.confidence:.2f} < {self.min_confidence}): stopping"
+                )
+            else:
+                log.info(f"found the route again (confidence {result.confidence:.2f})")
+        self._finished, self._lost = result.finished, lost
+
+    def _on_watchdog(self) -> None:
+        silent = time.monotonic() - self._last_accepted
+        if silent <= self.image_timeout:
+            return
+        if not self._timed_out:
+            self.get_logger().warning(
+                f"no fresh image on {self.image_sub.topic_name} for {silent:.2f} s: stopping"
+            )
+            self._timed_out = True
+        self.cmd_pub.publish(Twist())
+
+    # --- saving and shutdown ----------------------------------------------------------------
+
+    def save(self) -> tuple[Route, int]:
+        """Write the route taught so far to the ``route`` path (atomic); teaching goes on.
+
+        Returns
+        -------
+        (Route, int)
+            The route written and its size in bytes.
+
+        Raises
+        ------
+        GisthomingError
+            Not in teach mode, no usable frame yet, or the file cannot be written.
+        """
+        if self.teacher is None:
+            raise GisthomingError("save is only available in teach mode")
+        shared = {id(self.teacher.extractor): self.teacher.extractor}
+        snapshot = copy.deepcopy(self.teacher, shared)
+        topic = self.image_sub.topic_name
+        route = snapshot.finish({"source": f"ROS 2 topic {topic} ({self.transport})"})
+        return route, save_route(route, self.route_path)
+
+    def _on_save(self, request: Any, response: Any) -> Any:
+        try:
+            route, n_bytes = self.save()
+        except GisthomingError as exc:
+            self.get_logger().error(f"save failed: {exc}")
+            response.success, response.message = False, str(exc)
+            return response
+        response.success = True
+        response.message = (
+            f"wrote {self.route_path}: {route.n_frames} frames, segments per path "
+            f"{', '.join(map(str, route.segments))}, {n_bytes} bytes"
+        )
+        self.get_logger().info(response.message)
+        return response
+
+    def close(self) -> None:
+        """Shutdown duties: a zero Twist (repeat mode) or the final save (teach mode)."""
+        if self.repeater is not None:
+            if self.context.ok():
+                self.cmd_pub.publish(Twist())
+                self.cmd_pub.wait_for_all_acked(Duration(seconds=0.5))
+            median = statistics.median(self.processing_ms) if self.processing_ms else 0.0
+            self.get_logger().info(
+                f"stopped after {self.frames} frames (median {median:.2f} ms per frame, "
+                f"{self.dropped} stale frames dropped)"
+            )
+            return
+        if self.teacher is None:
+            return
+        if self.teacher.n_frames == 0:
+            self.get_logger().warning(f"no usable frames taught: {self.route_path} not written")
+            return
+        try:
+            route, n_bytes = self.save()
+        except GisthomingError as exc:
+            self.get_logger().error(f"final save failed: {exc}")
+            return
+        self.get_logger().info(
+            f"wrote {self.route_path}: {route.n_frames} frames, segments per path "
+            f"{', '.join(map(str, route.segments))}, {n_bytes} bytes"
+        )
+
+
+def repeat_status(
+    result: RepeatResult, *, lost: bool, twist: tuple[float, float]
+) -> dict[str, Any]:
+    """The JSON fields of a repeat-mode status message (see the module docstring)."""
+    return {
+        "mode": "repeat",
+        "frame": result.frame,
+        "segment": result.segment,
+        "segments": [p.segment for p in result.paths],
+        "progress": round(result.progress, 6),
+        "heading_px": round(result.heading_px, 3),
+        "heading_rad": round(result.heading_rad, 6),
+        "confidence": round(result.confidence, 6),
+        "finished": result.finished,
+        "lost": lost,
+        "blank": result.blank,
+        "linear": round(twist[0], 6),
+        "angular": round(twist[1], 6),
+    }
+
+
+def _plain(value: Any) -> Any:
+    """Parameter values as plain Python (arrays as lists)."""
+    if isinstance(value, str | bytes) or value is None:
+        return value
+    try:
+        return [_plain(v) for v in value]
+    except TypeError:
+        return value
+
+
+def spin(node: GisthomingNode) -> None:
+    """Spin ``node`` until its context shuts down or Ctrl-C / SIGTERM, then :meth:`close` it."""
+    import signal
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    def terminate(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        node.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=node.context)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``gisthoming-ros2 teach --route FILE | repeat ROUTE [--ros-args ...]``."""
+    from gisthoming.ros2.cli import main as cli_main
+
+    return cli_main(argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,80 @@
+"""gisthoming's :class:`~gisthoming.config.Config` as flat ROS parameters, without ROS.
+
+Every configuration value becomes one parameter named ``section.key`` (``teach.threshold_rad``,
+``control.gain``, ``gist.grid``, ...) with its :class:`Config` default. Tuples are integer
+arrays (``gist.grid:=[6,4]``); ``repeat.max_shift_px`` is unset by default (no limit) and takes
+an integer. Values are checked by :meth:`Config.from_dict`, so a bad one gives the same
+one-line :class:`~gisthoming.errors.ConfigError` as the command line does.
+
+The node parameters (not part of :class:`Config`) are listed in :data:`NODE_PARAMETERS`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from gisthoming.config import Config
+from gisthoming.errors import ConfigError
+
+#: Sections a route fixes when it is taught (changing them needs a new teach run).
+ROUTE_SECTIONS: tuple[str, ...] = ("image", "gist", "teach")
+#: Sections that may change at repeat time, also while the node runs.
+REPEAT_SECTIONS: tuple[str, ...] = ("repeat", "control")
+
+#: Node parameters: name -> (default, description).
+NODE_PARAMETERS: dict[str, tuple[Any, str]] = {
+    "mode": ("repeat", "teach or repeat"),
+    "route": ("", "route file: written in teach mode (~/save and shutdown), read in repeat mode"),
+    "image_topic": ("/camera/image_raw", "camera topic (remappable); compressed adds /compressed"),
+    "image_transport": ("raw", "raw (sensor_msgs/Image) or compressed (CompressedImage)"),
+    "image_reliability": ("best_effort", "camera QoS: best_effort (sensor data, connects to "
+                                         "any publisher) or reliable"),
+    "min_confidence": (0.2, "below this confidence the robot is lost and stops (0..1)"),
+    "image_timeout": (0.5, "seconds without a fresh image before a zero Twist; older frames "
+                           "(header stamp vs node clock) are dropped"),
+}  # fmt: skip
+
+
+def config_parameters(config: Config) -> dict[str, Any]:
+    """Flat ``{"section.key": value}`` of a configuration (tuples as lists, None kept)."""
+    out: dict[str, Any] = {}
+    for section, values in config.to_dict().items():
+        for key, value in values.items():
+            out[f"{section}.{key}"] = list(value) if isinstance(value, tuple | list) else value
+    return out
+
+
+def config_from_parameters(values: Mapping[str, Any], base: Config | None = None) -> Config:
+    """A validated :class:`Config` from flat parameter values over ``base`` (default Config()).
+
+    Raises
+    ------
+    ConfigError
+        Unknown name or invalid value (the message names the parameter).
+    """
+    data = (base or Config()).to_dict()
+    for name, value in values.items():
+        section, _, key = name.partition(".")
+        if section not in data or key not in data[section]:
+            raise ConfigError(f"unknown configuration parameter {name!r}")
+        data[section][key] = list(value) if isinstance(value, tuple | list) else value
+    return Config.from_dict(data)
+
+
+def changed_route_parameters(values: Mapping[str, Any], route_config: Config) -> list[str]:
+    """Names of route-fixed parameters (image, gist, teach) whose value differs from the route."""
+    fixed = config_parameters(route_config)
+    return sorted(
+        name for name, value in values.items()
+        if name.partition(".")[0] in ROUTE_SECTIONS and name in fixed
+        and _plain(value) != _plain(fixed[name])
+    )  # fmt: skip
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    return value

@@ -1,0 +1,503 @@
+"""The ROS 2 node with real rclpy: steering sign, status, safety stops, teach + save service, CLI.
+
+All traffic stays on this machine: every test's context uses ``ROS_AUTOMATIC_DISCOVERY_RANGE=
+LOCALHOST`` and a random ``ROS_DOMAIN_ID`` (set before ``rclpy.init``, see ``ros_env``). An
+executor spins the node under test and a test node in a background thread; frames go one at a
+time (the next after the node's status for the previous one), so none is dropped by the
+node's keep-newest-only subscription. Skips when rclpy is not installed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("sensor_msgs.msg")
+
+import rclpy
+from geometry_msgs.msg import Twist
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import CompressedImage, Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from gisthoming.errors import ConfigError, RouteFileError
+from gisthoming.ros2 import cli as ros2_cli
+from gisthoming.ros2.convert import encode_raw
+from gisthoming.ros2.node import GisthomingNode, sensor_qos
+from gisthoming.routefile import load_route, save_route
+from gisthoming.synthetic import Corridor, CorridorWorld, SyntheticRun, render
+from gisthoming.teach import Teacher
+
+STATUS_KEYS = {
+    "segment", "progress", "heading_px", "heading_rad", "confidence", "finished", "lost", "frame",
+}  # fmt: skip
+WAIT = 10.0  # generous per-step timeout (s); steps take milliseconds
+
+
+@pytest.fixture(scope="module")
+def ros_env() -> Iterator[int]:
+    """Loopback-only discovery and a random domain for this module's ROS traffic."""
+    domain = random.randint(1, 100)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        mp.setenv("ROS_DOMAIN_ID", str(domain))
+        mp.delenv("ROS_STATIC_PEERS", raising=False)
+        yield domain
+
+
+@pytest.fixture(scope="module")
+def corridor() -> Corridor:
+    return CorridorWorld(length_m=4.0).build()
+
+
+@pytest.fixture(scope="module")
+def route_file(synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+               tmp_path_factory: pytest.TempPathFactory) -> Path:  # fmt: skip
+    teacher = Teacher()
+    for image in synthetic_runs[0].frames:
+        teacher.add(image)
+    path = tmp_path_factory.mktemp("ros2") / "corridor.route"
+    save_route(teacher.finish(), path)
+    return path
+
+
+def wait_for(predicate: Callable[[], Any], timeout: float = WAIT, what: str = "") -> Any:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.002)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what or predicate}")
+
+
+class Harness:
+    """A gisthoming node and a test node (camera publisher, Twist and status subscribers)."""
+
+    def __init__(self, domain: int, params: dict[str, Any], transport: str = "raw") -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
+        overrides = [Parameter(k, value=v) for k, v in params.items()]
+        try:
+            self.node = GisthomingNode(context=self.context, parameter_overrides=overrides)
+        except BaseException:
+            self.context.try_shutdown()
+            raise
+        self.peer = Node("camera", context=self.context)
+        self.twists: list[tuple[float, float, float]] = []  # (time, linear.x, angular.z)
+        self.status: list[dict[str, Any]] = []
+        self.peer.create_subscription(Twist, "/cmd_vel", self._on_twist, 100)
+        self.peer.create_subscription(String, "/gisthoming/status", self._on_status, 100)
+        if transport == "compressed":
+            self.pub = self.peer.create_publisher(
+                CompressedImage, "/camera/image_raw/compressed", sensor_qos())
+        else:
+            self.pub = self.peer.create_publisher(Image, "/camera/image_raw", sensor_qos())
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+        wait_for(lambda: self.pub.get_subscription_count() >= 1, what="camera subscriber")
+        wait_for(lambda: self.node.status_pub.get_subscription_count() >= 1, what="status sub")
+        if self.node.repeater is not None:
+            wait_for(lambda: self.node.cmd_pub.get_subscription_count() >= 1, what="cmd_vel sub")
+
+    def _spin(self) -> None:
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:  # the context went down under the executor at teardown
+            if self.context.ok():
+                raise
+
+    def _on_twist(self, msg: Twist) -> None:
+        self.twists.append((time.monotonic(), msg.linear.x, msg.angular.z))
+
+    def _on_status(self, msg: String) -> None:
+        self.status.append(json.loads(msg.data))
+
+    def image_msg(self, image: np.ndarray, age: float = 0.0) -> Any:
+        if isinstance(self.pub.msg_type(), CompressedImage):
+            msg = CompressedImage(format="png", data=cv2.imencode(".png", image)[1].tobytes())
+        else:
+            msg = Image(**encode_raw(image))
+        now = self.peer.get_clock().now().nanoseconds - int(age * 1e9)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 10**9)
+        msg.header.frame_id = "camera"
+        return msg
+
+    def send(self, image: np.ndarray) -> dict[str, Any]:
+        """Publish one frame; return the node's status for it (re-sent if lost in transport)."""
+        count = len(self.status)
+        for _ in range(3):
+            self.pub.publish(self.image_msg(image))
+            try:
+                wait_for(lambda: len(self.status) > count, timeout=WAIT / 3, what="status")
+            except AssertionError:
+                continue
+            return self.status[-1]
+        raise AssertionError("the node never answered a frame")
+
+    def twist_after(self, t: float) -> tuple[float, float, float]:
+        """The first Twist received after monotonic time ``t``."""
+        return wait_for(lambda: next((x for x in self.twists if x[0] > t), None), what="Twist")
+
+    def close(self) -> None:
+        if not self.context.ok():
+            return
+        self.node.close()
+        self.context.try_shutdown()
+        self.thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.peer.destroy_node()
+
+
+@pytest.fixture
+def harness(ros_env: int) -> Iterator[Callable[..., Harness]]:
+    made: list[Harness] = []
+
+    def make(params: dict[str, Any], transport: str = "raw") -> Harness:
+        made.append(Harness(ros_env, params, transport))
+        return made[-1]
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def repeat_params(route: Path, **extra: Any) -> dict[str, Any]:
+    return {"mode": "repeat", "route": str(route), "image_timeout": 1.0, **extra}
+
+
+# --- repeat mode -----------------------------------------------------------------------------
+
+
+def test_heading_offset_turns_the_right_way(harness: Callable[..., Harness], route_file: Path,
+                                            corridor: Corridor) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file))
+    view = {yaw: render(corridor, 0.6, 0.0, math.radians(yaw), width=320, height=240)
+            for yaw in (5.0, -5.0, 0.0)}  # fmt: skip
+    # yaw +5 deg (turned left): the scene moves right, the route lies to the right: turn right
+    t = time.monotonic()
+    left = h.send(view[5.0])
+    assert set(left) >= STATUS_KEYS and left["mode"] == "repeat"
+    assert left["heading_px"] > 5 and left["heading_rad"] > 0 and not left["lost"]
+    _, linear, angular = h.twist_after(t)
+    assert linear == pytest.approx(0.3) and angular < -0.03
+    assert angular == pytest.approx(left["angular"], abs=1e-5)
+    assert left["linear"] == pytest.approx(0.3)
+    t = time.monotonic()
+    right = h.send(view[-5.0])
+    assert right["heading_px"] < -5
+    _, linear, angular = h.twist_after(t)
+    assert linear == pytest.approx(0.3) and angular > 0.03
+    straight = h.send(view[0.0])
+    assert abs(straight["heading_px"]) < abs(right["heading_px"]) / 3
+    assert [s["frame"] for s in h.status] == [0, 1, 2]
+    assert straight["processing_ms"] > 0 and straight["dropped"] == 0
+
+
+def test_following_the_taught_frames_finishes_and_stops(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file))
+    statuses = [h.send(image) for image in synthetic_runs[0].frames]
+    assert not statuses[0]["finished"] and statuses[-1]["finished"]
+    assert statuses[-1]["progress"] > 0.95
+    first = next(i for i, s in enumerate(statuses) if s["finished"])
+    assert first > len(statuses) // 2
+    assert all(s["linear"] == 0.0 and s["angular"] == 0.0 for s in statuses[first:])
+    assert all(s["linear"] > 0 for s in statuses[:first] if not s["lost"])
+    t = time.monotonic()
+    h.send(synthetic_runs[0].frames[-1])
+    assert h.twist_after(t)[1:] == (0.0, 0.0)
+
+
+def test_lost_when_confidence_is_low(harness: Callable[..., Harness], route_file: Path,
+                                     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+                                     ) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file, min_confidence=0.3))
+    assert not h.send(synthetic_runs[0].frames[0])["lost"]
+    t = time.monotonic()
+    black = h.send(np.zeros((240, 320, 3), np.uint8))
+    assert black["lost"] and black["confidence"] == 0.0 and black["blank"]
+    assert (black["linear"], black["angular"]) == (0.0, 0.0)
+    assert h.twist_after(t)[1:] == (0.0, 0.0)
+    assert not h.send(synthetic_runs[0].frames[1])["lost"]
+
+
+def test_zero_twist_before_the_first_image_and_after_the_timeout(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    timeout = 0.3
+    h = harness(repeat_params(route_file, image_timeout=timeout))
+    wait_for(lambda: h.twists, what="a watchdog Twist before any image")
+    assert all(x[1:] == (0.0, 0.0) for x in h.twists)
+    t_frame = time.monotonic()
+    h.send(synthetic_runs[0].frames[0])
+    moving = h.twist_after(t_frame)
+    assert moving[1] > 0
+    stop = wait_for(lambda: next((x for x in h.twists if x[0] > moving[0] and x[1:] == (0, 0)),
+                                 None), what="zero Twist after the timeout")  # fmt: skip
+    assert stop[0] - t_frame >= timeout * 0.9
+    assert stop[0] - t_frame < timeout + 1.0
+
+
+def test_stale_frames_are_dropped(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file, image_timeout=0.5))
+    image = synthetic_runs[0].frames[0]
+    h.pub.publish(h.image_msg(image, age=2.0))
+    wait_for(lambda: h.node.dropped == 1, what="the stale frame to be dropped")
+    assert h.status == []
+    fresh = h.send(image)
+    assert fresh["dropped"] == 1 and fresh["frame"] == 0
+
+
+def test_only_the_newest_queued_frame_is_processed(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file))
+    repeater = h.node.repeater
+    assert repeater is not None
+    step = repeater.step
+
+    def slow_step(image: np.ndarray) -> Any:
+        time.sleep(0.1)  # a slow computer: frames queue while one is processed
+        return step(image)
+
+    monkeypatch.setattr(repeater, "step", slow_step)
+    msgs = [h.image_msg(image) for image in synthetic_runs[0].frames[:10]]
+    for msg in msgs:
+        h.pub.publish(msg)
+    last = msgs[-1].header.stamp
+    wait_for(lambda: h.status and h.status[-1]["stamp"] == pytest.approx(
+        last.sec + last.nanosec * 1e-9, abs=1e-6), what="the newest frame's status")  # fmt: skip
+    time.sleep(0.3)
+    assert len(h.status) <= 3  # at most the first, one that came during it, and the newest
+
+
+def test_parameters_at_start_and_at_run_time(harness: Callable[..., Harness],
+                                             route_file: Path) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file, image_timeout=1,
+                              **{"control.gain": 2, "teach.threshold_rad": 0.3}))
+    node = h.node
+    assert node.config.control.gain == 2.0  # an integer is fine for a float parameter
+    assert node.config.teach.threshold_rad == 0.1  # fixed by the route (warned and ignored)
+    ok = node.set_parameters([Parameter("control.max_angular", value=0.4)])[0]
+    assert ok.successful and node.repeater is not None
+    assert node.repeater.config.control.max_angular == 0.4
+    bad = node.set_parameters([Parameter("control.gain", value=-1.0)])[0]
+    assert not bad.successful and "control.gain" in bad.reason
+    fixed = node.set_parameters([Parameter("image.width", value=320)])[0]
+    assert not fixed.successful and "image.width" in fixed.reason
+    assert node.set_parameters([Parameter("min_confidence", value=0.5)])[0].successful
+    assert node.min_confidence == 0.5
+    assert not node.set_parameters([Parameter("min_confidence", value=2.0)])[0].successful
+
+
+@pytest.mark.parametrize(("params", "error", "match"), [
+    ({"mode": "drive"}, ConfigError, "mode must be teach or repeat"),
+    ({"mode": "repeat", "route": ""}, ConfigError, "route must name"),
+    ({"mode": "repeat", "route": "/nonexistent/x.route"}, RouteFileError, "x.route"),
+    ({"mode": "teach", "route": "/nonexistent/x.route"}, ConfigError, "does not exist"),
+    ({"mode": "teach", "teach.threshold_rad": 5.0}, ConfigError, "teach.threshold_rad"),
+    ({"mode": "teach", "gist.grid": [6]}, ConfigError, "gist.grid"),
+    ({"mode": "teach", "image_transport": "theora"}, ConfigError, "image_transport"),
+    ({"mode": "teach", "image_timeout": 0}, ConfigError, "image_timeout must be > 0"),
+    ({"mode": "teach", "min_confidence": "high"}, ConfigError, "min_confidence must be a number"),
+    ({"mode": "teach", "image_topic": 7}, ConfigError, "image_topic must be a string"),
+])  # fmt: skip
+def test_bad_parameters_are_refused(ros_env: int, tmp_path: Path, params: dict[str, Any],
+                                    error: type[Exception], match: str) -> None:  # fmt: skip
+    params = {"route": str(tmp_path / "r.route"), **params}
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_env, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        with pytest.raises(error, match=match):
+            GisthomingNode(context=context,
+                           parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    finally:
+        context.try_shutdown()
+
+
+# --- teach mode ------------------------------------------------------------------------------
+
+
+def call_save(h: Harness) -> Any:
+    client = h.peer.create_client(Trigger, "/gisthoming/save")
+    assert client.wait_for_service(timeout_sec=WAIT)
+    future = client.call_async(Trigger.Request())
+    wait_for(future.done, what="the save service")
+    return future.result()
+
+
+def test_teach_and_save_service_write_a_loadable_route(
+    harness: Callable[..., Harness], tmp_path: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    out = tmp_path / "taught.route"
+    h = harness({"mode": "teach", "route": str(out)})
+    early = call_save(h)
+    assert not early.success and "no usable frames" in early.message and not out.exists()
+    frames = synthetic_runs[0].frames
+    statuses = [h.send(image) for image in frames]
+    assert statuses[-1]["mode"] == "teach" and statuses[0]["new_segment"]
+    answer = call_save(h)
+    assert answer.success, answer.message
+    route = load_route(out)
+    direct = Teacher()
+    for image in frames:
+        direct.add(image)
+    expected = direct.finish()
+    assert route.n_frames == len(frames) and route.segments == expected.segments
+    assert f"{out.stat().st_size} bytes" in answer.message
+    assert ", ".join(map(str, route.segments)) in answer.message
+    assert statuses[-1]["segments"] == list(route.segments)
+    assert np.isfinite(route.motion.timestamps).all()  # header stamps kept
+    # teaching goes on after a save; shutdown writes the longer route
+    h.send(frames[-1])
+    h.close()
+    assert load_route(out).n_frames == len(frames) + 1
+
+
+def test_teach_from_compressed_transport(harness: Callable[..., Harness], tmp_path: Path,
+                                         synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+                                         ) -> None:  # fmt: skip
+    out = tmp_path / "c.route"
+    h = harness({"mode": "teach", "route": str(out), "image_transport": "compressed"},
+                transport="compressed")
+    assert h.node.image_sub.topic_name == "/camera/image_raw/compressed"
+    for image in synthetic_runs[0].frames[:10]:
+        h.send(image)
+    assert call_save(h).success
+    assert load_route(out).n_frames == 10
+
+
+# --- command line ----------------------------------------------------------------------------
+
+
+def test_subcommand_parses_ros_args() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="gisthoming")
+    ros2_cli.add_subcommand(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["ros2", "teach", "--route", "r.route", "--transport", "compressed",
+                              "--ros-args", "-p", "teach.threshold_rad:=0.2", "-r",
+                              "/camera/image_raw:=/cam"])  # fmt: skip
+    assert args.func is ros2_cli.run and args.ros2_mode == "teach"
+    assert args.ros_args == ["-p", "teach.threshold_rad:=0.2", "-r", "/camera/image_raw:=/cam"]
+    assert ros2_cli.parameter_values(args) == {
+        "mode": "teach", "route": "r.route", "image_transport": "compressed"}
+    args = parser.parse_args(["ros2", "repeat", "r.route", "--gain", "0.5"])
+    assert ros2_cli.parameter_values(args)["control.gain"] == 0.5
+
+
+def test_cli_user_errors_are_one_line(ros_env: int, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    assert ros2_cli.main(["repeat", str(tmp_path / "missing.route")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("gisthoming-ros2: error: ") and "missing" in err[0]
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"teach": {"threshold_rad": 9}}')
+    assert ros2_cli.main(["teach", "--route", str(tmp_path / "r.route"), "--config", str(bad)]) == 2
+    assert "teach.threshold_rad" in capsys.readouterr().err
+
+
+def test_gisthoming_ros2_process_teaches_and_saves_on_sigint(
+    ros_env: int, tmp_path: Path, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    out = tmp_path / "proc.route"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gisthoming.ros2.node", "teach", "--route", str(out),
+         "--ros-args", "-r", "/camera/image_raw:=/cam", "-p", "teach.threshold_rad:=0.15"],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_env, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        peer = Node("camera", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(peer)
+        pub = peer.create_publisher(Image, "/cam", sensor_qos())
+        got: list[str] = []
+        peer.create_subscription(String, "/gisthoming/status", lambda m: got.append(m.data), 10)
+        end = time.monotonic() + 30
+        while pub.get_subscription_count() < 1 or peer.count_publishers("/gisthoming/status") < 1:
+            assert time.monotonic() < end and proc.poll() is None, "the node did not start"
+            executor.spin_once(timeout_sec=0.05)
+        frames = synthetic_runs[0].frames[:8]
+        for k, image in enumerate(frames):
+            for _ in range(3):  # re-send a frame lost in transport
+                pub.publish(Image(**encode_raw(image)))
+                answer = time.monotonic() + WAIT / 3
+                while len(got) <= k and time.monotonic() < answer:
+                    executor.spin_once(timeout_sec=0.01)
+                if len(got) > k:
+                    break
+        assert len(got) == len(frames)
+        executor.shutdown()
+        peer.destroy_node()
+    finally:
+        context.try_shutdown()
+    proc.send_signal(signal.SIGINT)
+    output, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, output
+    assert "wrote" in output and str(out) in output
+    route = load_route(out)
+    assert route.n_frames == 8 and route.config.teach.threshold_rad == 0.15
+
+
+def test_wiring_into_the_main_gisthoming_parser(
+    ros_env: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gisthoming import cli
+    from gisthoming.errors import GisthomingError
+
+    parser = cli.build_parser()  # 'gisthoming ros2 ...' is part of the main command line
+    args = parser.parse_args(["ros2", "repeat", str(tmp_path / "missing.route")])
+    with pytest.raises(GisthomingError, match=r"missing\.route"):
+        args.func(args)
+    with pytest.raises(SystemExit) as exc:
+        parser.parse_args(["ros2", "teach"])  # --route is required
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1].startswith("gisthoming: error: ")
+
+
+def test_latency_command_json(ros_env: int, capsys: pytest.CaptureFixture[str]) -> None:
+    from gisthoming.ros2 import latency
+
+    assert latency.main(["--frames", "5", "--warmup", "1", "--json",
+                         "--domain-id", str(ros_env)]) == 0  # fmt: skip
+    result = json.loads(capsys.readouterr().out)
+    assert result["frames"] == 5 and (result["width"], result["height"]) == (640, 480)
+    assert 0 < result["processing_median_ms"] < result["median_ms"] <= result["max_ms"]
+    assert result["p99_ms"] >= result["median_ms"]

@@ -188,3 +188,37 @@ def test_zero_vector_gives_zero_similarity() -> None:
         x[0].astype(np.float32), np.zeros((1, D), np.float32), np.zeros((1, 2, D), np.float32)
     )
     assert zero_mean[0] == 0.0
+
+
+def test_global_localization_and_keyframe_comparison() -> None:
+    """Over a whole path, the eigensegment of the segment a descriptor came from wins; the plain
+    keyframe comparison scores the segment's keyframe itself highest."""
+    from gisthoming.localize import keyframe_similarity, localize, localize_global
+    from gisthoming.route import PathModel
+
+    rng = np.random.default_rng(3)
+    d, s, k = 480, 8, 2
+    means = np.abs(rng.normal(1.0, 0.2, (s, d)))
+    means /= np.linalg.norm(means, axis=1, keepdims=True)
+    comps = np.stack([np.linalg.qr(rng.normal(size=(d, k)))[0].T for _ in range(s)])
+    path = PathModel(
+        offset_px=0,
+        keyframes=means.astype(np.float32),
+        means=means.astype(np.float32),
+        components=comps.astype(np.float32),
+        eigenvalues=np.ones((s, k), np.float32),
+        frame_counts=np.full(s, 5, np.int64),
+        start_frames=np.arange(0, 5 * s, 5, dtype=np.int64),
+        contrast=np.ones(s, np.float32),
+    )
+    v = (means[5] + 0.05 * comps[5, 0] - 0.03 * comps[5, 1]).astype(np.float32)
+    glob = localize_global(v, path)
+    assert glob.segment == 5 and glob.first == 0 and glob.similarity.shape == (s,)
+    assert glob.margin > 0
+    near = localize(v, path, current=4)  # window [3, 8]
+    assert near.segment == 5 and near.first == 3
+    far = localize(v, path, current=0)  # window [0, 4]: segment 5 is out of reach
+    assert far.segment != 5 and far.first == 0
+    kf = keyframe_similarity(v, path)
+    assert kf.shape == (s,) and int(np.argmax(kf)) == 5
+    assert np.all(keyframe_similarity(np.zeros(d, np.float32), path) == 0)

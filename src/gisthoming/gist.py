@@ -213,7 +213,6 @@ class GistExtractor:
         self._col_scale = np.float32(sx)
         if self.fast:  # the IFFT of the folded grid is (sy * sx) times the true response
             self._row_weights /= np.float32(sy * sx)
-        self.sigma = lowpass_sigma(self.width, gist.prefilter_fc)
 
     def _band(self, g_shifted: NDArray[np.float32]) -> _Band:
         gh, gw = self.grid

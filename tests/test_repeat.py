@@ -318,9 +318,9 @@ def corridor_on_ref(corridor_route: Route, shared_dir: Callable[..., Path]
 
 @pytest.mark.xfail(
     strict=True,
-    reason="src bug: repeating the taught corridor frames themselves localizes some paths one "
-    "segment BACK (e.g. path 0 at frame 53: 52 -> 51), because the localization window is "
-    "placed at the heading measured against the previous keyframe",
+    reason="known limitation: repeating the taught corridor frames themselves localizes some "
+    "paths one segment BACK at a few frames (e.g. frame 53), where the camera turned between "
+    "consecutive reference frames by more than the candidates' alignment range (align_px)",
 )
 def test_corridor_ref_on_ref_is_monotonic(
     corridor_route: Route, corridor_on_ref: list[RepeatResult]

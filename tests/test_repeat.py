@@ -319,8 +319,8 @@ def corridor_on_ref(corridor_route: Route, shared_dir: Callable[..., Path]
 @pytest.mark.xfail(
     strict=True,
     reason="known limitation: repeating the taught corridor frames themselves localizes some "
-    "paths one segment BACK at a few frames (e.g. frame 53), where the camera turned between "
-    "consecutive reference frames by more than the candidates' alignment range (align_px)",
+    "paths one segment BACK at a few frames (e.g. frames 53-54 and 60), where the camera "
+    "turned sharply between consecutive reference frames",
 )
 def test_corridor_ref_on_ref_is_monotonic(
     corridor_route: Route, corridor_on_ref: list[RepeatResult]

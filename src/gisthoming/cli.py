@@ -1,4 +1,4 @@
-"""The ``gisthoming`` command line: teach, repeat, info, gist, bench, demo.
+"""The ``gisthoming`` command line: teach, repeat, info, gist, bench, demo, ros2, evaluate.
 
 Argument parsing stays here; the work is done by the library. User errors (a missing file, a
 corrupt route, a bad option) print one line ``gisthoming: error: ...`` and exit with status 2.
@@ -390,6 +390,10 @@ def build_parser() -> argparse.ArgumentParser:
     from gisthoming.ros2.cli import add_subcommand as add_ros2_subcommand
 
     add_ros2_subcommand(sub)
+
+    from gisthoming.evaluation.cli import add_subcommand as add_evaluate_subcommand
+
+    add_evaluate_subcommand(sub)
     return p
 
 

@@ -1,0 +1,162 @@
+"""``gisthoming evaluate localization``: localization accuracy of every method on two runs.
+
+::
+
+    gisthoming evaluate localization --reference DIR --query DIR --ground-truth FILE|same
+        [--tolerance N] [--threshold RAD] [--json] [--plot FILE.png] [--output RESULTS.json]
+        [-q]
+
+Argument parsing stays here; :func:`~gisthoming.evaluation.localization.evaluate_localization`
+does the work. User errors raise :class:`~gisthoming.errors.GisthomingError` (one line; the
+main command prints ``gisthoming: error: ...`` and exits with status 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from gisthoming.errors import GisthomingError
+
+EXIT_USAGE = 2
+
+
+def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``evaluate localization`` to a parser's subparsers (``parser.add_subparsers()``).
+
+    The subcommand sets ``func`` to :func:`cmd_localization`, which returns the exit status
+    and raises :class:`~gisthoming.errors.GisthomingError` on user errors.
+    """
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "evaluate", help="measure localization accuracy against ground truth",
+        description="Evaluate gisthoming against ground truth.",
+    )  # fmt: skip
+    sub = p.add_subparsers(dest="evaluate_command", required=True, parser_class=type(p))
+    loc = sub.add_parser(
+        "localization", help="Recall@1 of gisthoming and baselines on a reference/query pair",
+        description=(
+            "Teach a route from the reference frames, localize every query frame with each "
+            "method (gisthoming, eigensegment-k2/k10/k50, keyframe, thumbnail-sad; global and "
+            "tracking) and report Recall@1 and the median frame error."
+        ),
+    )  # fmt: skip
+    loc.add_argument("--reference", required=True, metavar="DIR",
+                     help="folder of reference (taught) images, in natural name order")
+    loc.add_argument("--query", required=True, metavar="DIR",
+                     help="folder of query (repeat) images, in natural name order")
+    loc.add_argument("--ground-truth", required=True, metavar="FILE|same",
+                     help="CSV with header query,ref_first,ref_last (inclusive ranges), or "
+                     "'same': query q matches reference q-N..q+N (N = --tolerance)")
+    loc.add_argument("--tolerance", type=int, metavar="N",
+                     help="with --ground-truth same: frames either side (default 0)")
+    loc.add_argument("--threshold", type=float, metavar="RAD",
+                     help="segmentation threshold of every taught route (default 0.1 rad)")
+    loc.add_argument("--json", action="store_true",
+                     help='print {"dataset", "settings", "methods"} as JSON instead of a table')
+    loc.add_argument("--plot", metavar="FILE.png",
+                     help="write a figure (needs matplotlib: pip install 'gisthoming[plots]')")
+    loc.add_argument("--output", metavar="RESULTS.json",
+                     help="write settings, per-query answers and the summary as JSON")
+    loc.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    loc.set_defaults(func=cmd_localization)
+    return p
+
+
+def cmd_localization(args: argparse.Namespace) -> int:
+    """Run ``evaluate localization`` from parsed arguments; return the exit status."""
+    from gisthoming.evaluation.groundtruth import load_ground_truth, same_index_ground_truth
+    from gisthoming.evaluation.localization import evaluate_localization, load_frames
+
+    same = args.ground_truth == "same"
+    if args.tolerance is not None and not same:
+        raise GisthomingError("--tolerance is only used with --ground-truth same")
+    plot = Path(args.plot) if args.plot else None
+    if plot is not None:
+        from gisthoming.evaluation.plots import require_matplotlib
+
+        require_matplotlib()  # fail before the long run, not after
+        _check_writable(plot)
+    output = Path(args.output) if args.output else None
+    if output is not None:
+        _check_writable(output)
+    reference = load_frames(args.reference, "reference")
+    query = load_frames(args.query, "query")
+    if same:
+        gt = same_index_ground_truth(len(query), len(reference), args.tolerance or 0)
+    else:
+        gt = load_ground_truth(args.ground_truth, len(query), len(reference))
+    show = not args.quiet and sys.stderr.isatty()
+    result = evaluate_localization(reference, query, gt, threshold_rad=args.threshold,
+                                   progress=show)
+    if output is not None:
+        write_json_atomic(output, result.to_output())
+    if plot is not None:
+        from gisthoming.evaluation.plots import plot_localization
+
+        plot_localization(result, plot)
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2))
+    else:
+        print(result.table())
+        for what, path in (("results", output), ("figure", plot)):
+            if path is not None:
+                print(f"wrote {what} {path}")
+    return 0
+
+
+def _check_writable(path: Path) -> None:
+    if path.is_dir():
+        raise GisthomingError(f"output {path} is a folder; give a file name")
+    if not path.parent.resolve().is_dir():
+        raise GisthomingError(f"cannot write {path}: folder {path.parent} does not exist")
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to a temporary file beside ``path``, then rename it over ``path``.
+
+    Raises
+    ------
+    GisthomingError
+        If the file cannot be written (nothing half-written is left behind).
+    """
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise GisthomingError(f"cannot write {path}: {exc.strerror}") from exc
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            json.dump(data, handle, indent=1)
+            handle.write("\n")
+        Path(tmp).replace(path)
+    except OSError as exc:
+        raise GisthomingError(f"cannot write {path}: {exc.strerror}") from exc
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """A stand-alone parser (``python -m gisthoming.evaluation.cli localization ...``)."""
+    p = argparse.ArgumentParser(prog="gisthoming")
+    sub = p.add_subparsers(dest="command", required=True)
+    add_subcommand(sub)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the stand-alone command line; return the exit status (2 on user errors)."""
+    args = build_parser().parse_args(["evaluate", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return int(args.func(args))
+    except GisthomingError as exc:
+        print(f"gisthoming: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

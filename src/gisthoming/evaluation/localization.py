@@ -1,0 +1,542 @@
+"""Localization accuracy of gisthoming and its baselines on a reference/query pair of runs.
+
+A route is taught from the reference frames; every query frame is then localized by each
+method, which answers with one *reference frame index* (a segment-based method: the middle
+frame of its chosen segment, see :func:`~gisthoming.evaluation.metrics.segment_middle_frames`).
+
+Methods (all in one pass over the query frames):
+
+``gisthoming``
+    The route taught with the default :class:`~gisthoming.config.Config` (only the threshold
+    may change). *Global*: for every path, the query's descriptor at the path's taught window
+    position is compared with the eigensegments of **all** segments
+    (:func:`~gisthoming.localize.localize_global`). *Tracking*: a
+    :class:`~gisthoming.repeat.Repeater` with its defaults runs over the query sequence from
+    segment 0 (local window [i-1, i+4], heading search, aligned localization, recovery); each
+    path answers with its current segment. Both modes answer with the lower median over the
+    paths of the paths' answered frames.
+``eigensegment-k2``, ``eigensegment-k10``, ``eigensegment-k50``
+    The same with ``teach.n_components`` = 2, 10, 50 (thesis Fig. 4.3). With the default
+    ``n_components = 2``, ``eigensegment-k2`` is the ``gisthoming`` route itself.
+``keyframe``
+    The default route's keyframes compared directly by cosine similarity
+    (:func:`~gisthoming.localize.keyframe_similarity`), arg max; global over all segments,
+    tracking within [i-1, i+4] segments around each path's previous answer (no heading search).
+``thumbnail-sad``
+    The SeqSLAM-style baseline of :mod:`~gisthoming.evaluation.baselines`; tracking within
+    reference frames prev-2 .. prev+10 of the previous answer.
+
+The route is used in memory (float32), not through a (float16) route file.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gisthoming.config import Config
+from gisthoming.eigensegment import reconstruction_similarity
+from gisthoming.errors import GisthomingError, RouteError, SourceError
+from gisthoming.evaluation import baselines
+from gisthoming.evaluation.groundtruth import GroundTruth
+from gisthoming.evaluation.metrics import (
+    lower_median,
+    median_frame_error,
+    recall_at_1,
+    segment_middle_frames,
+    segment_stats,
+)
+from gisthoming.gist import GistExtractor
+from gisthoming.heading import path_windows
+from gisthoming.localize import keyframe_similarity
+from gisthoming.preprocess import working_image
+from gisthoming.repeat import Repeater
+from gisthoming.route import Route
+from gisthoming.sources import ImageFolder
+from gisthoming.teach import Teacher
+
+IntArray = NDArray[np.int64]
+ImageList = Sequence[NDArray[np.generic]]
+
+DEFAULT_METHOD = "gisthoming"
+EIGENSEGMENT_COMPONENTS = {"eigensegment-k2": 2, "eigensegment-k10": 10, "eigensegment-k50": 50}
+METHODS = (DEFAULT_METHOD, *EIGENSEGMENT_COMPONENTS, "keyframe", "thumbnail-sad")
+SUMMARY_KEYS = (
+    "recall_at_1_global",
+    "recall_at_1_tracking",
+    "median_frame_error_global",
+    "median_frame_error_tracking",
+    "segments",
+    "median_segment_frames",
+)
+OUTPUT_FORMAT = "gisthoming-localization-evaluation"
+
+
+@dataclass(frozen=True)
+class Frames:
+    """The frames of one run, read into memory.
+
+    Attributes
+    ----------
+    images : list of ndarray, each (H, W) or (H, W, 3) uint8
+    names : list of str
+        File names, in the order used (natural name order).
+    description : str
+    """
+
+    images: list[NDArray[np.uint8]]
+    names: list[str]
+    description: str
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+
+def load_frames(folder: str | Path, what: str = "images") -> Frames:
+    """Read every image of a folder (natural name order).
+
+    Parameters
+    ----------
+    folder : str or Path
+    what : str
+        What the folder is (``"reference"``, ``"query"``), for error messages.
+
+    Raises
+    ------
+    SourceError
+        Missing folder, not a folder, no images, or an unreadable image (one line, naming it).
+    """
+    try:
+        source = ImageFolder(folder)
+        with source:
+            frames = list(source)
+    except SourceError as exc:
+        raise SourceError(f"{what}: {exc}") from exc
+    return Frames([f.image for f in frames], [f.name for f in frames], source.description)
+
+
+@dataclass
+class MethodResult:
+    """One method's answers for every query frame.
+
+    Attributes
+    ----------
+    name : str
+    global_answers, tracking_answers : ndarray of int64, shape (N_query,)
+        Answered reference frame of every query frame (scored or not).
+    segments : int
+        Segments it chooses among (median over paths; reference frames for frame-based
+        methods).
+    median_segment_frames : float
+        Median segment length in reference frames (1 for frame-based methods).
+    """
+
+    name: str
+    global_answers: IntArray
+    tracking_answers: IntArray
+    segments: int
+    median_segment_frames: float
+
+    def summary(self, gt: GroundTruth) -> dict[str, float | int]:
+        """The metrics over the scored queries of ``gt`` (keys :data:`SUMMARY_KEYS`)."""
+        g, t = self.global_answers[gt.query], self.tracking_answers[gt.query]
+        return {
+            "recall_at_1_global": recall_at_1(g, gt.first, gt.last),
+            "recall_at_1_tracking": recall_at_1(t, gt.first, gt.last),
+            "median_frame_error_global": median_frame_error(g, gt.first, gt.last),
+            "median_frame_error_tracking": median_frame_error(t, gt.first, gt.last),
+            "segments": self.segments,
+            "median_segment_frames": self.median_segment_frames,
+        }
+
+
+@dataclass
+class SegmentCurves:
+    """Thesis Fig. 4.2 for one query frame on the centre path.
+
+    Attributes
+    ----------
+    query : int
+        The query frame.
+    reconstruction : dict of str to ndarray, each shape (S,)
+        Reconstruction similarity of every segment, per eigensegment method.
+    keyframe : ndarray, shape (S,)
+        Cosine similarity to every keyframe.
+    correct : ndarray of bool, shape (S,)
+        Segments holding at least one ground-truth reference frame of the query.
+    """
+
+    query: int
+    reconstruction: dict[str, NDArray[np.float64]]
+    keyframe: NDArray[np.float64]
+    correct: NDArray[np.bool_]
+
+
+@dataclass
+class LocalizationEvaluation:
+    """Everything one evaluation produced.
+
+    Attributes
+    ----------
+    dataset, settings : dict
+        JSON-ready descriptions of the runs and of how each method was run.
+    ground_truth : GroundTruth
+    methods : dict of str to MethodResult
+        In the order of :data:`METHODS`.
+    similarity : ndarray of float32, shape (N_query, N_reference)
+        ``gisthoming`` global reconstruction similarity of the centre path, each reference
+        frame given its segment's value (NaN for blank reference frames).
+    curves : SegmentCurves or None
+        Fig. 4.2 data for the middle scored query.
+    elapsed_s : float
+        Wall time of the evaluation.
+    """
+
+    dataset: dict[str, Any]
+    settings: dict[str, Any]
+    ground_truth: GroundTruth
+    methods: dict[str, MethodResult]
+    similarity: NDArray[np.float32]
+    curves: SegmentCurves | None = None
+    elapsed_s: float = 0.0
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, dict[str, float | int]]:
+        """Metrics of every method (see :meth:`MethodResult.summary`)."""
+        return {n: m.summary(self.ground_truth) for n, m in self.methods.items()}
+
+    def to_json(self) -> dict[str, Any]:
+        """``{"dataset", "settings", "methods"}``: what ``--json`` prints."""
+        return {
+            "dataset": self.dataset,
+            "settings": self.settings,
+            "methods": _json_safe(self.summary()),
+        }
+
+    def to_output(self) -> dict[str, Any]:
+        """The self-describing record ``--output`` writes: summary plus per-query answers."""
+        q = self.ground_truth.query
+        return {
+            "format": OUTPUT_FORMAT,
+            "version": 1,
+            "description": (
+                "Localization of each query frame by each method: answers are 0-based "
+                "reference frame indices (natural name order) for every query frame; a query "
+                "is correct when its answer lies in ref_first..ref_last of the ground truth. "
+                "Summary metrics are over the scored queries only."
+            ),
+            "dataset": self.dataset,
+            "settings": self.settings,
+            "ground_truth": self.ground_truth.to_dict(),
+            "answers": {
+                name: {
+                    "global": m.global_answers.tolist(),
+                    "tracking": m.tracking_answers.tolist(),
+                    "correct_global": _correct(m.global_answers[q], self.ground_truth),
+                    "correct_tracking": _correct(m.tracking_answers[q], self.ground_truth),
+                }
+                for name, m in self.methods.items()
+            },
+            "methods": _json_safe(self.summary()),
+            "elapsed_s": round(self.elapsed_s, 3),
+        }
+
+    def table(self) -> str:
+        """A human-readable table, one line per method."""
+        rows = [
+            ("method", "segments", "med seg", "R@1 glob", "R@1 track", "err glob", "err track")
+        ]
+        for name, s in self.summary().items():
+            rows.append((
+                name,
+                str(s["segments"]),
+                f"{s['median_segment_frames']:.1f}",
+                f"{s['recall_at_1_global']:.3f}",
+                f"{s['recall_at_1_tracking']:.3f}",
+                f"{s['median_frame_error_global']:.1f}",
+                f"{s['median_frame_error_tracking']:.1f}",
+            ))
+        widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+        lines = [
+            "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(
+                zip(r, widths, strict=True)))
+            for r in rows
+        ]
+        d = self.dataset
+        head = (
+            f"localization: reference {d['reference']}, query {d['query']}\n"
+            f"ground truth {d['ground_truth']}: {d['queries_scored']} queries scored; "
+            f"threshold {self.settings['threshold_rad']} rad, {self.settings['n_paths']} paths "
+            f"(answer = lower median over paths); {self.elapsed_s:.1f} s"
+        )
+        foot = (
+            "segments / med seg: candidates each method chooses among and their median length "
+            "in reference frames; err: median frames to the nearest correct reference frame"
+        )
+        return "\n".join([head, *lines, foot])
+
+
+def _correct(answers: IntArray, gt: GroundTruth) -> list[bool]:
+    return [bool(v) for v in (answers >= gt.first) & (answers <= gt.last)]
+
+
+def _json_safe(value: Any) -> Any:
+    """NaN -> None (JSON has no NaN), recursively."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+@dataclass
+class _RouteRun:
+    """One taught route and the per-path answers accumulated over the query frames."""
+
+    name: str
+    route: Route
+    repeater: Repeater
+    middles: list[IntArray]  # per path, shape (S_p,): reference frame of each segment's middle
+    global_answers: list[list[int]] = field(default_factory=list)  # per query: per path
+    tracking_answers: list[list[int]] = field(default_factory=list)
+
+
+def _teach(images: ImageList, config: Config) -> tuple[Route, IntArray]:
+    """Teach a route; also return the reference index of each taught (non-blank) frame."""
+    teacher = Teacher(config)
+    used = [i for i, im in enumerate(images) if not teacher.add(im).blank]
+    try:
+        route = teacher.finish()
+    except RouteError as exc:
+        raise RouteError(f"reference: {exc}") from exc
+    return route, np.asarray(used, dtype=np.int64)
+
+
+def _route_run(name: str, route: Route, used: IntArray) -> _RouteRun:
+    middles = [used[segment_middle_frames(p.start_frames, p.frame_counts)] for p in route.paths]
+    return _RouteRun(name, route, Repeater(route), middles)
+
+
+def evaluate_localization(
+    reference: Frames,
+    query: Frames,
+    ground_truth: GroundTruth,
+    *,
+    threshold_rad: float | None = None,
+    progress: bool = False,
+) -> LocalizationEvaluation:
+    """Run every method of :data:`METHODS` on the query frames.
+
+    Parameters
+    ----------
+    reference, query : Frames
+        The reference run (taught) and the query run (localized), N_ref and N_query frames.
+    ground_truth : GroundTruth
+        Checked against N_query and N_ref (see :mod:`~gisthoming.evaluation.groundtruth`).
+    threshold_rad : float, optional
+        ``teach.threshold_rad`` of every taught route (default: the Config's, 0.1 rad).
+    progress : bool
+        Show a progress bar over the query frames on stderr.
+
+    Returns
+    -------
+    LocalizationEvaluation
+
+    Raises
+    ------
+    GisthomingError
+        Empty runs, a ground truth that does not fit them, a bad threshold, or no usable
+        (non-blank) reference frame.
+    """
+    start = time.perf_counter()
+    n_ref, n_query = len(reference), len(query)
+    if n_ref == 0 or n_query == 0:
+        raise GisthomingError("reference and query runs need at least one frame each")
+    gt = ground_truth
+    if len(gt) == 0 or int(gt.query.max()) >= n_query or int(gt.last.max()) >= n_ref:
+        raise GisthomingError(
+            f"ground truth {gt.source} does not fit runs of {n_query} query and {n_ref} "
+            "reference frames"
+        )
+    base = Config()
+    if threshold_rad is not None:
+        base = base.replace(**{"teach.threshold_rad": float(threshold_rad)})
+    timings: dict[str, float] = {}
+
+    # Teach one route per number of components (the default's k is reused, not re-taught).
+    t0 = time.perf_counter()
+    taught: dict[int, tuple[Route, IntArray]] = {}
+    for k in sorted({base.teach.n_components, *EIGENSEGMENT_COMPONENTS.values()}):
+        taught[k] = _teach(reference.images, base.replace(**{"teach.n_components": k}))
+    timings["teach"] = time.perf_counter() - t0
+    default_k = base.teach.n_components
+    runs = [_route_run(DEFAULT_METHOD, *taught[default_k])]
+    runs += [_route_run(name, *taught[k]) for name, k in EIGENSEGMENT_COMPONENTS.items()]
+    default = runs[0]
+    droute, dused = taught[default_k]
+    paths = droute.paths
+    centre = len(paths) // 2
+
+    cfg = droute.config
+    extractor = GistExtractor(cfg.image, cfg.gist, cfg.teach.window[1])
+    t = cfg.teach
+    windows = path_windows(cfg.image.width, t.window[0], t.path_offsets, None)  # as taught
+    behind, ahead = cfg.repeat.window_behind, cfg.repeat.window_ahead
+
+    # Reference frame -> its segment on the centre path (for the similarity image).
+    seg_of_ref = np.full(n_ref, -1, dtype=np.int64)
+    seg_of_ref[dused] = (
+        np.searchsorted(paths[centre].start_frames, np.arange(dused.size), side="right") - 1
+    )
+    t0 = time.perf_counter()
+    ref_thumbs = baselines.thumbnails(reference.images)
+    timings["thumbnails"] = time.perf_counter() - t0
+
+    kf_global: list[list[int]] = []
+    kf_tracking: list[list[int]] = []
+    kf_prev = [0] * len(paths)
+    th_global: list[int] = []
+    th_tracking: list[int] = []
+    th_prev = 0
+    similarity = np.full((n_query, n_ref), np.nan, dtype=np.float32)
+    curve_query = int(gt.query[len(gt) // 2])
+    curves: SegmentCurves | None = None
+
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    bar = tqdm(query.images, desc="evaluate", unit="frame", disable=not progress or None,
+               file=sys.stderr, dynamic_ncols=True, leave=False)
+    for qi, image in enumerate(bar):
+        working, crop = working_image(image, cfg.image)
+        maps = extractor.maps(working)
+        descriptors = [maps.descriptor(w.left, w.width) for w in windows]
+        # Eigensegment methods: global over all segments, and tracking with a Repeater.
+        for run in runs:
+            sims = [
+                reconstruction_similarity(d, p.means, p.components)
+                for d, p in zip(descriptors, run.route.paths, strict=True)
+            ]
+            run.global_answers.append(
+                [int(m[int(np.argmax(s))]) for m, s in zip(run.middles, sims, strict=True)]
+            )
+            result = run.repeater.step_maps(maps, crop, image_width=int(image.shape[1]))
+            run.tracking_answers.append(
+                [int(m[r.segment]) for m, r in zip(run.middles, result.paths, strict=True)]
+            )
+            if run is default:
+                valid = seg_of_ref >= 0
+                similarity[qi, valid] = sims[centre][seg_of_ref[valid]]
+        # Keyframes: global and within [i - behind, i + ahead] of the previous answer.
+        kf_sims = [keyframe_similarity(d, p) for d, p in zip(descriptors, paths, strict=True)]
+        kf_global.append(
+            [int(m[int(np.argmax(s))]) for m, s in zip(default.middles, kf_sims, strict=True)]
+        )
+        for p, s in enumerate(kf_sims):
+            lo, hi = max(0, kf_prev[p] - behind), min(s.size, kf_prev[p] + ahead + 1)
+            kf_prev[p] = lo + int(np.argmax(s[lo:hi]))
+        kf_tracking.append([int(default.middles[p][i]) for p, i in enumerate(kf_prev)])
+        # Thumbnails: global and within prev - 2 .. prev + 10 reference frames.
+        dist = baselines.sad(baselines.thumbnail(image).ravel(), ref_thumbs)
+        th_global.append(baselines.best_match(dist))
+        th_prev = baselines.best_match(dist, th_prev)
+        th_tracking.append(th_prev)
+        if qi == curve_query:
+            curves = _curves(qi, descriptors[centre], runs, kf_sims[centre], dused, gt, centre)
+    bar.close()
+    timings["query"] = time.perf_counter() - t0
+
+    methods: dict[str, MethodResult] = {}
+    for run in runs:
+        n_seg, med = segment_stats([p.frame_counts for p in run.route.paths])
+        methods[run.name] = MethodResult(
+            run.name,
+            lower_median(np.asarray(run.global_answers).T),
+            lower_median(np.asarray(run.tracking_answers).T),
+            n_seg,
+            med,
+        )
+    n_seg, med = segment_stats([p.frame_counts for p in paths])
+    methods["keyframe"] = MethodResult(
+        "keyframe", lower_median(np.asarray(kf_global).T), lower_median(np.asarray(kf_tracking).T),
+        n_seg, med,
+    )  # fmt: skip
+    methods["thumbnail-sad"] = MethodResult(
+        "thumbnail-sad", np.asarray(th_global, dtype=np.int64),
+        np.asarray(th_tracking, dtype=np.int64), n_ref, 1.0,
+    )  # fmt: skip
+
+    dataset = {
+        "reference": reference.description,
+        "query": query.description,
+        "n_reference": n_ref,
+        "n_query": n_query,
+        "reference_blank_frames": int(n_ref - dused.size),
+        "ground_truth": gt.source,
+        "queries_scored": len(gt),
+    }
+    settings = {
+        "threshold_rad": cfg.teach.threshold_rad,
+        "n_paths": len(paths),
+        "path_offsets_px": list(cfg.teach.path_offsets),
+        "segments_per_path": list(droute.segments),
+        "answer": "lower median over paths of each path's answered reference frame; a segment "
+        "answers with its middle frame (start + (count - 1) // 2)",
+        "global": "all segments (or reference frames) compared; eigensegments with the query's "
+        "descriptor at each path's taught window position",
+        "tracking": {
+            "eigensegment methods": "gisthoming.repeat.Repeater with its defaults from segment 0 "
+            f"(local window [i-{behind}, i+{ahead}], localize_at={cfg.repeat.localize_at})",
+            "keyframe": f"arg max over segments [i-{behind}, i+{ahead}] around each path's "
+            "previous answer, from segment 0",
+            "thumbnail-sad": f"arg min over reference frames prev-{baselines.TRACK_BEHIND} .. "
+            f"prev+{baselines.TRACK_AHEAD}, from frame 0",
+        },
+        "n_components": {DEFAULT_METHOD: default_k, **EIGENSEGMENT_COMPONENTS},
+        "thumbnail": {
+            "size": list(baselines.THUMBNAIL_SIZE),
+            "patch": baselines.PATCH,
+            "grey": "channel mean",
+            "resize": "cv2.INTER_AREA",
+            "distance": "sum of absolute differences",
+        },
+        "route_precision": "float32 in memory (no route file)",
+        "config": cfg.to_dict(),
+    }
+    elapsed = time.perf_counter() - start
+    return LocalizationEvaluation(
+        dataset, settings, gt, methods, similarity, curves, elapsed, timings
+    )
+
+
+def _curves(
+    qi: int,
+    descriptor: NDArray[np.float32],
+    runs: list[_RouteRun],
+    keyframe_sims: NDArray[np.float64],
+    used: IntArray,
+    gt: GroundTruth,
+    centre: int,
+) -> SegmentCurves:
+    """Fig. 4.2 data of query ``qi`` on the centre path of every eigensegment route."""
+    path = runs[0].route.paths[centre]
+    recon = {
+        run.name: reconstruction_similarity(
+            descriptor, run.route.paths[centre].means, run.route.paths[centre].components
+        )
+        for run in runs
+        if run.route.paths[centre].n_segments == path.n_segments
+    }
+    row = int(np.searchsorted(gt.query, qi))
+    lo, hi = int(gt.first[row]), int(gt.last[row])
+    ends = np.append(path.start_frames[1:], used.size) - 1  # last taught frame of each segment
+    first_ref, last_ref = used[path.start_frames], used[ends]
+    correct = (first_ref <= hi) & (last_ref >= lo)
+    return SegmentCurves(qi, recon, keyframe_sims, correct)

@@ -1,0 +1,316 @@
+"""Tests of ``gisthoming.evaluation``: metrics, ground truth, thumbnail baseline, the command."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+
+from gisthoming.errors import GisthomingError
+from gisthoming.evaluation.baselines import best_match, sad, thumbnail, thumbnails
+from gisthoming.evaluation.cli import main
+from gisthoming.evaluation.groundtruth import (
+    GroundTruthError,
+    load_ground_truth,
+    same_index_ground_truth,
+)
+from gisthoming.evaluation.localization import METHODS, SUMMARY_KEYS
+from gisthoming.evaluation.metrics import (
+    frame_errors,
+    lower_median,
+    median_frame_error,
+    recall_at_1,
+    segment_middle_frames,
+    segment_stats,
+)
+from gisthoming.synthetic import SyntheticRun
+
+# --- metrics ---------------------------------------------------------------------------------
+
+
+def test_frame_errors_inside_before_and_after_the_range() -> None:
+    first, last = [2, 2, 2, 10], [4, 4, 4, 10]
+    assert frame_errors([3, 0, 7, 10], first, last).tolist() == [0, 2, 3, 0]
+    assert frame_errors([2, 4, 1, 11], first, last).tolist() == [0, 0, 1, 1]
+
+
+def test_recall_and_median_error_on_known_answers() -> None:
+    first = np.array([0, 5, 10, 20])
+    last = np.array([2, 5, 12, 22])
+    answers = np.array([1, 5, 15, 30])  # right, right, 3 off, 8 off
+    assert recall_at_1(answers, first, last) == pytest.approx(0.5)
+    assert median_frame_error(answers, first, last) == pytest.approx(1.5)
+    assert recall_at_1(first, first, last) == 1.0
+    assert median_frame_error(last, first, last) == 0.0
+    assert np.isnan(recall_at_1([], [], []))
+
+
+def test_metrics_reject_bad_input() -> None:
+    with pytest.raises(ValueError, match="shapes differ"):
+        frame_errors([1, 2], [0], [3])
+    with pytest.raises(ValueError, match="first <= last"):
+        frame_errors([1], [3], [2])
+    with pytest.raises(ValueError, match="integer"):
+        frame_errors([1.5], [0], [3])
+
+
+def test_segment_helpers() -> None:
+    assert segment_middle_frames([0, 1, 4, 10], [1, 3, 6, 2]).tolist() == [0, 2, 6, 10]
+    assert segment_stats([[1, 1, 3], [2, 2], [5, 1, 1, 1]]) == (3, 1.0)
+    assert lower_median(np.array([[3, 9], [1, 7], [2, 8], [4, 6]])).tolist() == [2, 7]
+
+
+# --- ground truth ----------------------------------------------------------------------------
+
+
+def _csv(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "gt.csv"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_ground_truth_csv_any_column_order_and_blank_lines(tmp_path: Path) -> None:
+    gt = load_ground_truth(_csv(tmp_path, "ref_last,query,ref_first\n3,1,0\n\n2,0,0\n"), 5, 5)
+    assert gt.query.tolist() == [0, 1]
+    assert gt.first.tolist() == [0, 0]
+    assert gt.last.tolist() == [2, 3]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("", "is empty"),
+        ("a,b,c\n1,2,3\n", "line 1: header must name"),
+        ("query,ref_first,ref_last\n", "no rows"),
+        ("query,ref_first,ref_last\n0,0,1\n1,x,2\n", "line 3: .*integers"),
+        ("query,ref_first,ref_last\n0,0\n", "line 2: expected 3 values"),
+        ("query,ref_first,ref_last\n9,0,1\n", "line 2: query frame 9 does not exist"),
+        ("query,ref_first,ref_last\n0,3,12\n", "line 2: reference range 3..12"),
+        ("query,ref_first,ref_last\n0,3,1\n", "line 2: reference range 3..1"),
+        ("query,ref_first,ref_last\n0,0,1\n0,1,2\n", "line 3: query frame 0 already"),
+    ],
+)
+def test_ground_truth_csv_errors_name_file_and_row(
+    tmp_path: Path, text: str, message: str
+) -> None:
+    path = _csv(tmp_path, text)
+    with pytest.raises(GroundTruthError, match=message) as info:
+        load_ground_truth(path, n_query=5, n_reference=10)
+    assert str(path) in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_ground_truth_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(GisthomingError, match="does not exist"):
+        load_ground_truth(tmp_path / "nope.csv", 3, 3)
+
+
+def test_same_index_ground_truth() -> None:
+    gt = same_index_ground_truth(4, 5, tolerance=1)
+    assert gt.first.tolist() == [0, 0, 1, 2]
+    assert gt.last.tolist() == [1, 2, 3, 4]
+    with pytest.raises(GroundTruthError, match="no reference frame"):
+        same_index_ground_truth(8, 5, tolerance=1)
+    with pytest.raises(GroundTruthError, match=">= 0"):
+        same_index_ground_truth(3, 3, tolerance=-1)
+
+
+# --- thumbnail baseline ----------------------------------------------------------------------
+
+
+def _random_frames(n: int, seed: int = 0) -> list[np.ndarray[Any, Any]]:
+    rng = np.random.default_rng(seed)
+    return [rng.integers(0, 256, (48, 80, 3), dtype=np.uint8) for _ in range(n)]
+
+
+def test_thumbnail_is_patch_normalised() -> None:
+    t = thumbnail(_random_frames(1)[0])
+    assert t.shape == (32, 64)
+    patches = t.reshape(4, 8, 8, 8)
+    assert np.allclose(patches.mean(axis=(1, 3)), 0.0, atol=1e-4)
+    assert np.allclose(patches.std(axis=(1, 3)), 1.0, atol=1e-3)
+    assert not thumbnail(np.full((40, 40), 7, np.uint8)).any()  # constant: zeros, no NaN
+
+
+def test_thumbnail_sad_identical_sequences_give_perfect_recall() -> None:
+    frames = _random_frames(12)
+    refs = thumbnails(frames)
+    answers_global, answers_track, prev = [], [], 0
+    for im in frames:
+        d = sad(thumbnail(im).ravel(), refs)
+        answers_global.append(best_match(d))
+        prev = best_match(d, prev)
+        answers_track.append(prev)
+    q = np.arange(12)
+    assert recall_at_1(answers_global, q, q) == 1.0
+    assert recall_at_1(answers_track, q, q) == 1.0
+
+
+def test_best_match_window_is_clipped_around_previous() -> None:
+    d = np.array([0.0, 5, 5, 5, 5, 5, 1, 5])
+    assert best_match(d) == 0
+    assert best_match(d, 5, behind=2, ahead=10) == 6
+
+
+# --- the command on a synthetic corridor -----------------------------------------------------
+
+
+def _write_run(folder: Path, run: SyntheticRun) -> Path:
+    folder.mkdir()
+    for i, frame in enumerate(run.frames):
+        cv2.imwrite(str(folder / f"f{i}.png"), frame)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def synthetic_dataset(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, Path, Path]:
+    teach, repeat = synthetic_runs
+    root = tmp_path_factory.mktemp("synthetic_eval")
+    ref = _write_run(root / "ref", teach)
+    query = _write_run(root / "query", repeat)
+    n_ref, n_q = len(teach), len(repeat)
+    rows = ["query,ref_first,ref_last"] + [
+        f"{q},{max(0, q - 2)},{min(n_ref - 1, q + 2)}" for q in range(n_q)
+    ]
+    gt = root / "gt.csv"
+    gt.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    return ref, query, gt
+
+
+@pytest.fixture(scope="module")
+def synthetic_json(
+    synthetic_dataset: tuple[Path, Path, Path], tmp_path_factory: pytest.TempPathFactory
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    ref, query, gt = synthetic_dataset
+    out = tmp_path_factory.mktemp("synthetic_out") / "results.json"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(["localization", "--reference", str(ref), "--query", str(query),
+                   "--ground-truth", str(gt), "--json", "--output", str(out), "-q"])
+    assert rc == 0
+    return json.loads(buf.getvalue()), json.loads(out.read_text(encoding="utf-8"))
+
+
+def test_synthetic_every_method_reports_numbers(
+    synthetic_json: tuple[dict[str, Any], dict[str, Any]],
+) -> None:
+    summary, _ = synthetic_json
+    assert set(summary) == {"dataset", "settings", "methods"}
+    assert list(summary["methods"]) == list(METHODS)
+    for name, m in summary["methods"].items():
+        assert set(m) == set(SUMMARY_KEYS), name
+        for key in ("recall_at_1_global", "recall_at_1_tracking"):
+            assert 0.0 <= m[key] <= 1.0, (name, key)
+        assert m["median_frame_error_global"] >= 0
+        assert m["segments"] >= 1 and m["median_segment_frames"] >= 1
+    assert summary["settings"]["threshold_rad"] == 0.1
+    # Measured: tracking 0.76 (global 0.25) with the +-2 frame ground truth. The misses are
+    # segment granularity (a segment answers with its middle frame; some span ~8 frames), not
+    # lost tracking: the median tracking error is 0 frames.
+    g = summary["methods"]["gisthoming"]
+    assert g["recall_at_1_tracking"] > 0.7
+    assert g["recall_at_1_tracking"] > g["recall_at_1_global"] + 0.3
+    assert g["median_frame_error_tracking"] == 0
+
+
+def test_synthetic_output_file_is_self_describing(
+    synthetic_json: tuple[dict[str, Any], dict[str, Any]],
+) -> None:
+    summary, output = synthetic_json
+    assert output["format"] == "gisthoming-localization-evaluation"
+    assert output["methods"] == summary["methods"]
+    n = summary["dataset"]["n_query"]
+    for m in METHODS:
+        assert len(output["answers"][m]["global"]) == n
+        assert len(output["answers"][m]["tracking"]) == n
+    assert len(output["ground_truth"]["query"]) == summary["dataset"]["queries_scored"]
+
+
+def test_same_ground_truth_and_table(
+    synthetic_dataset: tuple[Path, Path, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    ref, _, _ = synthetic_dataset
+    rc = main(["localization", "--reference", str(ref), "--query", str(ref),
+               "--ground-truth", "same", "--tolerance", "1", "-q"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "R@1 glob" in out and "thumbnail-sad" in out
+    line = next(x for x in out.splitlines() if x.startswith("thumbnail-sad"))
+    assert line.split()[3:5] == ["1.000", "1.000"]  # identical runs: perfect recall
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("missing_ref", "reference: image folder does not exist"),
+        ("empty_query", "query: no images"),
+        ("gt_beyond", "line 2: query frame 999 does not exist"),
+        ("tolerance_without_same", "--tolerance is only used"),
+    ],
+)
+def test_command_user_errors_are_one_line_exit_2(
+    synthetic_dataset: tuple[Path, Path, Path], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str], case: str, message: str,
+) -> None:
+    ref, query, gt = synthetic_dataset
+    args = {"ref": str(ref), "query": str(query), "gt": str(gt)}
+    extra: list[str] = []
+    if case == "missing_ref":
+        args["ref"] = str(tmp_path / "absent")
+    elif case == "empty_query":
+        (tmp_path / "empty").mkdir()
+        args["query"] = str(tmp_path / "empty")
+    elif case == "gt_beyond":
+        bad = tmp_path / "bad.csv"
+        bad.write_text("query,ref_first,ref_last\n999,0,1\n", encoding="utf-8")
+        args["gt"] = str(bad)
+    else:
+        extra = ["--tolerance", "2"]
+    rc = main(["localization", "--reference", args["ref"], "--query", args["query"],
+               "--ground-truth", args["gt"], "-q", *extra])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and err.startswith("gisthoming: error: ")
+    assert message in err
+
+
+def test_plot_writes_a_png(synthetic_dataset: tuple[Path, Path, Path], tmp_path: Path) -> None:
+    pytest.importorskip("matplotlib")
+    ref, query, gt = synthetic_dataset
+    png = tmp_path / "eval.png"
+    rc = main(["localization", "--reference", str(ref), "--query", str(query),
+               "--ground-truth", str(gt), "--plot", str(png), "-q"])
+    assert rc == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+# --- the real corridor data ------------------------------------------------------------------
+
+
+def test_corridor_tracking_beats_keyframe_global(
+    shared_dir: Callable[..., Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    ref = shared_dir("datasets", "corridor", "ref")
+    query = shared_dir("datasets", "corridor", "query")
+    gt = shared_dir("datasets", "corridor", "ground_truth.csv")
+    rc = main(["localization", "--reference", str(ref), "--query", str(query),
+               "--ground-truth", str(gt), "--json", "-q"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    m = summary["methods"]
+    assert summary["dataset"]["n_reference"] == 111 and summary["dataset"]["n_query"] == 111
+    assert m["gisthoming"]["recall_at_1_tracking"] > m["keyframe"]["recall_at_1_global"]
+    with capsys.disabled():
+        print()
+        for name, s in m.items():
+            print(f"{name:18s} " + " ".join(f"{k}={s[k]}" for k in SUMMARY_KEYS))

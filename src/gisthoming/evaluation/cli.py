@@ -65,6 +65,10 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
                      help="write settings, per-query answers and the summary as JSON")
     loc.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     loc.set_defaults(func=cmd_localization)
+
+    from gisthoming.evaluation.heading_cli import add_heading_parser
+
+    add_heading_parser(sub)
     return p
 
 

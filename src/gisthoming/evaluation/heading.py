@@ -50,6 +50,7 @@ from gisthoming.config import Config
 from gisthoming.errors import GisthomingError, RouteError
 from gisthoming.evaluation import heading_baselines as hb
 from gisthoming.evaluation.localization import Frames
+from gisthoming.evaluation.metrics import json_safe
 from gisthoming.gist import GistExtractor
 from gisthoming.preprocess import working_image
 from gisthoming.repeat import Repeater
@@ -211,7 +212,7 @@ class HeadingEvaluation:
         return {
             "dataset": self.dataset,
             "settings": self.settings,
-            "methods": _json_safe(self.summary()),
+            "methods": json_safe(self.summary()),
         }
 
     def to_output(self) -> dict[str, Any]:
@@ -234,7 +235,7 @@ class HeadingEvaluation:
                 name: [bool(v) for v in abs_errors(e, self.labels) <= self.tolerance_px]
                 for name, e in self.estimates.items()
             },
-            "methods": _json_safe(self.summary()),
+            "methods": json_safe(self.summary()),
             "published_error_rates": {"source": PUBLISHED_SOURCE, **PUBLISHED_ERROR_RATES},
             "elapsed_s": round(self.elapsed_s, 3),
             "timings_s": {k: round(v, 3) for k, v in self.timings_s.items()},
@@ -272,15 +273,6 @@ class HeadingEvaluation:
             f"offset error\npublished ({PUBLISHED_SOURCE}): {published}"
         )
         return "\n".join([head, *lines, foot])
-
-
-def _json_safe(value: Any) -> Any:
-    """NaN -> None (JSON has no NaN), recursively."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
 
 
 def method_names(n_paths: int) -> list[str]:

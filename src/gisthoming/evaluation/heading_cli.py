@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from gisthoming.errors import GisthomingError
-from gisthoming.evaluation.cli import EXIT_USAGE, _check_writable, write_json_atomic
+from gisthoming.evaluation.cli import _check_writable, write_json_atomic
 
 
 def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
@@ -132,22 +132,11 @@ def cmd_heading(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """A stand-alone parser (``python -m gisthoming.evaluation.heading_cli ...``)."""
-    p = argparse.ArgumentParser(prog="gisthoming evaluate")
-    sub = p.add_subparsers(dest="evaluate_command", required=True)
-    add_heading_parser(sub)
-    return p
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``heading`` stand-alone (``argv`` without ``heading``); return the exit status."""
-    args = build_parser().parse_args(["heading", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args))
-    except GisthomingError as exc:
-        print(f"gisthoming: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    from gisthoming.evaluation import cli
+
+    return cli.main(["heading", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

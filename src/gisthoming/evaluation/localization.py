@@ -47,6 +47,7 @@ from gisthoming.errors import GisthomingError, RouteError, SourceError
 from gisthoming.evaluation import baselines
 from gisthoming.evaluation.groundtruth import GroundTruth
 from gisthoming.evaluation.metrics import (
+    json_safe,
     lower_median,
     median_frame_error,
     recall_at_1,
@@ -217,7 +218,7 @@ class LocalizationEvaluation:
         return {
             "dataset": self.dataset,
             "settings": self.settings,
-            "methods": _json_safe(self.summary()),
+            "methods": json_safe(self.summary()),
         }
 
     def to_output(self) -> dict[str, Any]:
@@ -244,7 +245,7 @@ class LocalizationEvaluation:
                 }
                 for name, m in self.methods.items()
             },
-            "methods": _json_safe(self.summary()),
+            "methods": json_safe(self.summary()),
             "elapsed_s": round(self.elapsed_s, 3),
         }
 
@@ -285,15 +286,6 @@ class LocalizationEvaluation:
 
 def _correct(answers: IntArray, gt: GroundTruth) -> list[bool]:
     return [bool(v) for v in (answers >= gt.first) & (answers <= gt.last)]
-
-
-def _json_safe(value: Any) -> Any:
-    """NaN -> None (JSON has no NaN), recursively."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
 
 
 @dataclass

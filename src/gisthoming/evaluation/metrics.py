@@ -11,6 +11,7 @@ figure (:func:`segment_stats`).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -142,3 +143,12 @@ def segment_stats(frame_counts: Sequence[ArrayLike]) -> tuple[int, float]:
         raise ValueError("need at least one path with at least one segment")
     n = int(lower_median([c.size for c in counts]))
     return n, float(np.median(np.concatenate(counts)))
+
+
+def json_safe(value: Any) -> Any:
+    """NaN -> None (JSON has no NaN), recursively through dictionaries."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value

@@ -1,4 +1,4 @@
-"""Shared fixtures: the real-data folder outside the repository, and rendered synthetic runs.
+"""Shared fixtures: the real-data folder outside the repository, rendered synthetic runs.
 
 Real data (LMgist reference descriptors, the corridor and Stromovka datasets) lives in a folder
 *next to* the repository (``<repo>/../shared``), or wherever ``GISTHOMING_SHARED`` points. A
@@ -8,13 +8,20 @@ test when the folder is missing.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
+from gisthoming.errors import SimulationError
+from gisthoming.sim.engine import choose_gl_backend
 from gisthoming.synthetic import CorridorWorld, SyntheticRun, repeat_run, teach_run
+
+# Before any test imports MuJoCo: a headless GL backend (a no-display machine aborts otherwise).
+with contextlib.suppress(SimulationError):  # then the simulator tests skip
+    choose_gl_backend()
 
 REPO = Path(__file__).resolve().parent.parent
 SYNTH_WIDTH, SYNTH_HEIGHT = 320, 240

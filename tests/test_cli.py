@@ -824,7 +824,7 @@ def test_subcommand_help(command: str, capsys: pytest.CaptureFixture[str]) -> No
 
 def test_demo_writes_route_log_and_picture(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    result = ok(run_cli("demo", "--out", out, "-q", timeout=120))
+    result = ok(run_cli("demo", "--synthetic", "--out", out, "-q", timeout=120))
     assert listing(out) == ["corridor.route", "dashboard.png", "repeat.jsonl"]
     assert "finished at frame" in result.stdout
     records = jsonl((out / "repeat.jsonl").read_text())

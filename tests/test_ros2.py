@@ -501,3 +501,46 @@ def test_latency_command_json(ros_env: int, capsys: pytest.CaptureFixture[str]) 
     assert result["frames"] == 5 and (result["width"], result["height"]) == (640, 480)
     assert 0 < result["processing_median_ms"] < result["median_ms"] <= result["max_ms"]
     assert result["p99_ms"] >= result["median_ms"]
+
+
+# --- closed loop with the simulator ----------------------------------------------------------
+
+
+def test_node_drives_the_simulated_robot_home(harness: Callable[..., Harness],
+                                              tmp_path: Path) -> None:
+    """The node's /cmd_vel is the only thing that moves the robot: camera -> node -> wheels."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("skimage")
+    from gisthoming.control import Command
+    from gisthoming.sim.engine import CameraConfig, Simulator
+    from gisthoming.sim.experiment import builtin_scenes
+    from gisthoming.sim.robot import DiffDrive, Pose, offset_pose
+    from gisthoming.sim.runs import TrialConfig, teach_run
+    from gisthoming.sim.scoring import score_trial
+
+    tc = TrialConfig(camera=CameraConfig(width=320, height=240))
+    scene, _ = builtin_scenes("hallway", length_m=3.0)
+    with Simulator(scene, tc.camera) as sim:
+        taught = teach_run(sim, trial=tc)
+        route = tmp_path / "hallway.route"
+        save_route(taught.route, route)
+        h = harness(repeat_params(route))
+        start = offset_pose(Pose(*taught.trajectory[0]), 0.2, math.radians(-6))
+        base = DiffDrive(start, tc.drive, np.random.default_rng(7))
+        dt = 1.0 / tc.camera.rate_hz
+        poses, finished = [], False
+        for _ in range(3 * len(taught.trajectory)):
+            sim.set_pose(base.pose)
+            poses.append(base.pose.as_array())
+            t = time.monotonic()
+            status = h.send(sim.render())
+            _, linear, angular = h.twist_after(t)
+            if status["finished"]:
+                finished = True
+                assert (linear, angular) == (0.0, 0.0)
+                break
+            base.step(Command(linear, angular), dt)
+    assert finished
+    score = score_trial(taught.trajectory, np.asarray(poses))
+    assert score.success, score.reason
+    assert score.cross_track_max_m < 0.5

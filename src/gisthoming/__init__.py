@@ -78,3 +78,4 @@ __all__ = [
 ]
 
 from gisthoming import bag as _bag  # noqa: F401  (registers the bag: frame source)
+from gisthoming.sim import source as _sim_source  # noqa: F401  (registers the sim: frame source)

@@ -313,10 +313,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Teach and repeat on a rendered corridor; write the route, a log and a picture."""
-    from gisthoming.demo import run_demo
+    """Teach a simulated route, repeat it from an offset start; write route, plots, video.
 
-    return run_demo(Path(args.out), quiet=args.quiet, thesis=args.thesis)
+    ``--synthetic`` runs the older open-loop demo on a procedurally rendered corridor instead
+    (no MuJoCo needed).
+    """
+    if args.synthetic:
+        from gisthoming.demo import run_demo
+
+        return run_demo(Path(args.out), quiet=args.quiet, thesis=args.thesis)
+    from gisthoming.sim.demo import run_sim_demo
+
+    return run_sim_demo(Path(args.out), scenario=args.scenario, quiet=args.quiet,
+                        thesis=args.thesis)
 
 
 # --- parser ----------------------------------------------------------------------------------
@@ -333,7 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"gisthoming {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    sources = "a folder of images (sorted by name), a video file, camera:N, or bag:PATH[#TOPIC]"
+    sources = ("a folder of images (sorted by name), a video file, camera:N, bag:PATH[#TOPIC] "
+               "or sim:SCENARIO[@LIGHTING]")
     t = sub.add_parser("teach", help="build a route from frames", description=cmd_teach.__doc__)
     t.add_argument("source", help=sources)
     t.add_argument("-o", "--output", required=True, help="route file to write (e.g. hall.route)")
@@ -378,9 +388,13 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench)
 
-    d = sub.add_parser("demo", help="teach and repeat a rendered corridor",
+    d = sub.add_parser("demo", help="teach and repeat a simulated robot (MuJoCo)",
                        description=cmd_demo.__doc__)
     d.add_argument("--out", default="gisthoming-demo", help="output folder (gisthoming-demo)")
+    d.add_argument("--scenario", default="turn", choices=("hallway", "turn", "tight", "outdoor"),
+                   help="simulated world (turn)")
+    d.add_argument("--synthetic", action="store_true",
+                   help="open-loop demo on a rendered corridor, without MuJoCo")
     d.add_argument("--thesis", action="store_true",
                    help="repeat with the thesis's Algorithm 2 (localize at each path's own "
                    "offset, heading from the previous segment)")
@@ -394,6 +408,10 @@ def build_parser() -> argparse.ArgumentParser:
     from gisthoming.evaluation.cli import add_subcommand as add_evaluate_subcommand
 
     add_evaluate_subcommand(sub)
+
+    from gisthoming.sim.cli import add_subcommand as add_simulate_subcommand
+
+    add_simulate_subcommand(sub)
     return p
 
 

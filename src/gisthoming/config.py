@@ -189,7 +189,9 @@ class RepeatConfig:
     ``"aligned"`` (default) goes one step further: each candidate segment is compared at its
     own best alignment, found by its keyframe within ``align_px`` pixels of the fused heading,
     so a segment further along the route is not judged through a window aligned to the
-    segment being left.
+    segment being left. ``align_px`` (working-image pixels, 48 = about 5 degrees at the
+    default 600 px / 60 degrees) must cover the rotation between the segments of the window:
+    in a tight turn the segments i..i+4 face directions several degrees apart.
     ``recover`` lets a path whose place along the route disagrees with another path's also
     score the segments around that other place, and move there if they explain its view
     better (see :meth:`gisthoming.repeat.Repeater._recover`); False = the thesis's
@@ -205,7 +207,7 @@ class RepeatConfig:
     refine_heading: bool = True
     recover: bool = True
     localize_at: Literal["aligned", "fused", "path"] = "aligned"
-    align_px: int = 16
+    align_px: int = 48
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -235,12 +237,21 @@ class ControlConfig:
     the pixel heading offset as an angle (``heading_rad = heading_px / width * hfov``), so
     that ``gain`` has units of 1/s whatever the resolution. No calibration is needed: a wrong
     value only rescales the gain. ``forward_speed`` in m/s, ``max_angular`` in rad/s.
+
+    ``feedforward`` (gisthoming's improvement; ``False`` is the thesis's pure P controller):
+    when the route recorded the taught motion (speed and turn rate, e.g. from odometry,
+    ``cmd_vel`` or the simulator), the curvature the route was driven with in the current
+    segment is added: ``omega = kappa * forward_speed - gain * heading_rad``. In a turn the
+    heading error then only corrects, instead of having to build up until it alone turns the
+    robot (which makes a P-only robot lag, lose sight of the keyframe and cut corners). Routes
+    without recorded motion steer as the thesis does.
     """
 
     gain: float = 1.0
     max_angular: float = 0.6
     forward_speed: float = 0.3
     hfov_deg: float = 60.0
+    feedforward: bool = True
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -254,6 +265,8 @@ class ControlConfig:
             )
         if not 1.0 <= self.hfov_deg <= 360.0:
             raise ConfigError(f"control.hfov_deg must be in [1, 360], got {self.hfov_deg}")
+        if not isinstance(self.feedforward, bool):
+            raise ConfigError(f"control.feedforward must be true or false, got {self.feedforward}")
 
 
 @dataclass(frozen=True)

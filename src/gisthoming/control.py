@@ -32,10 +32,18 @@ def heading_angle(heading_px: float, image_width: int, cfg: ControlConfig) -> fl
     return heading_px / image_width * math.radians(cfg.hfov_deg)
 
 
-def steer(heading_rad: float, cfg: ControlConfig, *, stop: bool = False) -> Command:
-    """Velocity command for a heading error (``stop`` gives zero velocity)."""
+def steer(
+    heading_rad: float, cfg: ControlConfig, *, stop: bool = False, curvature: float = 0.0
+) -> Command:
+    """Velocity command for a heading error (``stop`` gives zero velocity).
+
+    ``curvature`` (1/m, positive = left) is the taught path's, used when ``cfg.feedforward``:
+    ``angular = curvature * forward_speed - gain * heading_rad``, clipped to ``max_angular``.
+    """
     if stop:
         return STOP
     angular = -cfg.gain * heading_rad
+    if cfg.feedforward and math.isfinite(curvature):
+        angular += curvature * cfg.forward_speed
     angular = max(-cfg.max_angular, min(cfg.max_angular, angular))
     return Command(cfg.forward_speed, angular)

@@ -1,4 +1,4 @@
-"""``gisthoming demo``: teach and repeat a rendered corridor, with ground truth.
+"""``gisthoming demo --synthetic``: teach and repeat a rendered corridor, open loop, no MuJoCo.
 
 The robot is driven down the middle of a procedurally textured corridor
 (:mod:`gisthoming.synthetic`) and the route is taught from its camera frames. The repeat run
@@ -19,49 +19,14 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from gisthoming.dashboard import dashboard
 from gisthoming.errors import GisthomingError
-from gisthoming.repeat import Repeater, RepeatResult
+from gisthoming.repeat import Repeater
 from gisthoming.routefile import route_size_report, save_route
 from gisthoming.synthetic import CorridorWorld, repeat_run, teach_run
 from gisthoming.teach import Teacher
 
 WIDTH, HEIGHT, HFOV = 640, 480, 60.0
-_COLOURS = ((230, 120, 40), (60, 60, 220), (60, 170, 60))  # BGR: blue, red, green
-
-
-def _panel_curves(result: RepeatResult, size: tuple[int, int]) -> NDArray[np.uint8]:
-    w, h = size
-    img = np.full((h, w, 3), 255, np.uint8)
-    cv2.putText(img, "heading search: similarity vs offset (px)", (8, 18),
-                cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    for p, path in enumerate(result.paths):
-        s = path.search
-        if s.similarity.size < 2:
-            continue
-        y0, y1 = 30 + p * (h - 30) // 3, 30 + (p + 1) * (h - 30) // 3 - 8
-        lo, hi = float(s.similarity.min()), float(s.similarity.max())
-        xs = np.linspace(8, w - 8, s.similarity.size)
-        ys = y1 - (s.similarity - lo) / max(hi - lo, 1e-9) * (y1 - y0)
-        pts = np.stack([xs, ys], axis=1).astype(np.int32)
-        cv2.polylines(img, [pts], False, _COLOURS[p % 3], 2, cv2.LINE_AA)
-        best = int(np.argmax(s.similarity))
-        cv2.circle(img, (int(xs[best]), int(ys[best])), 4, (0, 0, 0), -1)
-        cv2.putText(img, f"path {p}: {path.offset_px:+.1f} px, w={path.weight:.3f}",
-                    (12, y0 + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    return img
-
-
-def _panel_bars(result: RepeatResult, segments: tuple[int, ...], w: int) -> NDArray[np.uint8]:
-    img = np.full((90, w, 3), 255, np.uint8)
-    for p, (path, n) in enumerate(zip(result.paths, segments, strict=True)):
-        y = 10 + p * 26
-        cv2.rectangle(img, (8, y), (w - 8, y + 18), (200, 200, 200), -1)
-        cv2.rectangle(img, (8, y), (8 + int((w - 16) * path.progress), y + 18), _COLOURS[p % 3], -1)
-        cv2.putText(img, f"path {p}: segment {path.segment + 1}/{n}", (14, y + 14),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
-    return img
-
-
 def _panel_heading(est: NDArray[np.float64], truth: NDArray[np.float64], w: int, h: int
                    ) -> NDArray[np.uint8]:
     img = np.full((h, w, 3), 255, np.uint8)
@@ -128,11 +93,10 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: b
     )
     mid = results[len(results) // 2]
     frame = again.frames[len(results) // 2]
-    top = np.hstack([frame, _panel_curves(mid, (WIDTH, HEIGHT))])
-    bars = _panel_bars(mid, route.segments, 2 * WIDTH)
+    top = dashboard(frame, mid, route.segments, f"frame {mid.frame}")
     heading = _panel_heading(est, truth, 2 * WIDTH, 200)
     picture = out / "dashboard.png"
-    cv2.imwrite(str(picture), np.vstack([top, bars, heading]))
+    cv2.imwrite(str(picture), np.vstack([top, heading]))
     report = route_size_report(route, n_bytes)
     print(
         f"taught {route.n_frames} frames ({length_m - 1:g} m), segments per path "

@@ -29,3 +29,7 @@ class RouteError(GisthomingError):
 
 class RouteFileError(RouteError):
     """A route file is missing, truncated, corrupt, foreign, or of an unsupported version."""
+
+
+class SimulationError(GisthomingError):
+    """A simulated world, route or renderer cannot be used (missing extra, bad MJCF or CSV)."""

@@ -182,6 +182,33 @@ def fuse_headings(
     return float(np.sum(w * offsets) / np.sum(w))
 
 
+MIN_TAUGHT_SPEED = 0.02  # m/s: slower taught frames give no curvature (turning on the spot)
+
+
+def segment_curvature(route: Route, p: int) -> NDArray[np.float64]:
+    """Mean taught curvature (1/m, positive = left) of each segment of path ``p``.
+
+    From the route's recorded motion: ``turn_rate / forward_speed`` over the segment's frames
+    (frames slower than ``MIN_TAUGHT_SPEED`` or without recorded motion are left out); 0 for a
+    segment with no usable frame, so a route without motion steers on the heading alone.
+
+    Returns
+    -------
+    ndarray, shape (n_segments,)
+    """
+    motion, path = route.motion, route.paths[p]
+    speed = np.asarray(motion.forward_speed, dtype=np.float64)
+    ok = np.isfinite(speed) & np.isfinite(motion.turn_rate) & (np.abs(speed) >= MIN_TAUGHT_SPEED)
+    per_frame = np.where(ok, np.asarray(motion.turn_rate) / np.where(ok, speed, 1.0), 0.0)
+    bounds = np.append(path.start_frames, route.n_frames)
+    out = np.zeros(path.n_segments)
+    for i in range(path.n_segments):
+        a, b = int(bounds[i]), int(bounds[i + 1])
+        if ok[a:b].any():
+            out[i] = float(per_frame[a:b][ok[a:b]].mean())
+    return out
+
+
 class Repeater:
     """Follows a taught route: call :meth:`step` with each new frame.
 
@@ -220,6 +247,7 @@ class Repeater:
         span = self.config.repeat.window_behind + self.config.repeat.window_ahead + 1
         per_segment = float(np.median([route.n_frames / p.n_segments for p in route.paths]))
         self._recover_tolerance = max(1.0, span * per_segment)
+        self._curvature = [segment_curvature(route, p) for p in range(route.n_paths)]
         self.reset(start_segment)
 
     def reset(self, segment: int = 0) -> None:
@@ -303,7 +331,10 @@ class Repeater:
             need = {"all": len(near_end), "majority": len(near_end) // 2 + 1, "any": 1}
             self.finished = sum(near_end) >= need[rcfg.finish_rule]
         # A blank frame (black, covered lens) carries no information: stop rather than drive on.
-        command = steer(heading_rad, self.config.control, stop=self.finished or maps.blank)
+        curvature = float(np.mean([c[r.segment] for c, r in zip(self._curvature, results,
+                                                                 strict=True)]))
+        command = steer(heading_rad, self.config.control, stop=self.finished or maps.blank,
+                        curvature=curvature)
         segs = sorted(r.segment for r in results)
         result = RepeatResult(
             frame=self.frame,

@@ -1,0 +1,1 @@
+"""Closed-loop teach-and-repeat in MuJoCo (optional extra ``sim``)."""

@@ -1,0 +1,235 @@
+"""``gisthoming simulate``: closed-loop teach-and-repeat trials in MuJoCo.
+
+    gisthoming simulate SCENARIO [--trials N] [--seed S] [--json] [--plot FILE.png]
+                        [--video FILE.mp4] [--output RESULTS.json] [--save-route FILE]
+    gisthoming simulate --world WORLD.xml --route WAYPOINTS.csv [...]
+
+Argument parsing only; the work is in :mod:`gisthoming.sim.experiment`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from gisthoming.errors import GisthomingError
+
+SCENARIO_NAMES = ("hallway", "turn", "tight", "outdoor")
+
+
+def _offsets(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers (e.g. -75,0,75 or 0), got {text!r}"
+        ) from None
+
+
+def add_subcommand(sub: Any) -> None:
+    """Add ``simulate`` to the ``gisthoming`` command line."""
+    s = sub.add_parser(
+        "simulate", help="closed-loop teach-and-repeat trials in MuJoCo",
+        description="Teach a route in a simulated world under ground-truth control, then "
+        "repeat it N times from perturbed starts on gisthoming's commands alone, and score "
+        "every trial against the taught path. Needs the 'sim' extra.",
+    )
+    s.add_argument("scenario", nargs="?", choices=SCENARIO_NAMES,
+                   help="built-in world (or give --world and --route)")
+    s.add_argument("--world", metavar="FILE.xml", help="your own MJCF world (environment only)")
+    s.add_argument("--route", metavar="FILE.csv", help="waypoints of your world: x, y rows (m)")
+    s.add_argument("--trials", type=int, default=5, help="repeat trials (default 5)")
+    s.add_argument("--seed", type=int, default=0, help="seed of worlds, noise, offsets (0)")
+    s.add_argument("--length", type=float, metavar="M", help="use only the first M metres")
+    s.add_argument("--json", action="store_true", help="print the summary as JSON")
+    s.add_argument("--output", metavar="FILE.json", help="write settings, per-trial results")
+    s.add_argument("--plot", metavar="FILE.png", help="top-down plot of taught and repeated paths")
+    s.add_argument("--video", metavar="FILE.mp4",
+                   help="dashboard of the first trial: FILE.mp4/.avi, or a folder for PNG frames")
+    s.add_argument("--save-route", metavar="FILE.route", help="write the taught route")
+    s.add_argument("--paths", type=_offsets, help="window offsets in px (-75,0,75; 0 = one path)")
+    s.add_argument("--threshold", type=float, help="segment threshold in rad (0.1)")
+    s.add_argument("--thesis", action="store_true",
+                   help="repeat with the thesis's Algorithm 2 (no gisthoming improvements)")
+    s.add_argument("--lateral", type=float, default=0.3, help="largest start offset, m (0.3)")
+    s.add_argument("--yaw", type=float, default=10.0, help="largest start yaw offset, deg (10)")
+    s.add_argument("--noise", type=float, default=0.05, help="wheel speed noise, relative (0.05)")
+    s.add_argument("--slip", type=float, default=0.03, help="largest wheel slip, relative (0.03)")
+    s.add_argument("--width", type=int, default=640, help="camera width (640)")
+    s.add_argument("--height", type=int, default=480, help="camera height (480)")
+    s.add_argument("--hfov", type=float, default=60.0, help="horizontal field of view, deg (60)")
+    s.add_argument("--goal-tolerance", type=float, default=0.5, help="success: goal within m")
+    s.add_argument("--path-tolerance", type=float, default=1.0,
+                   help="success: never further from the taught path than m")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    s.set_defaults(func=cmd_simulate)
+
+
+def _progress(quiet: bool) -> Any:
+    from tqdm import tqdm
+
+    def factory(total: int | None, desc: str) -> Any:
+        return tqdm(total=total, desc=desc, unit="frame", disable=quiet or None, file=sys.stderr,
+                    dynamic_ncols=True, leave=False)
+
+    return factory
+
+
+def _check_output(path: Path) -> None:
+    if path.is_dir():
+        raise GisthomingError(f"output {path} is a folder; give a file name")
+    if not path.parent.resolve().is_dir():
+        raise GisthomingError(f"cannot write {path}: folder {path.parent} does not exist")
+
+
+def trial_config(args: argparse.Namespace) -> Any:
+    """The :class:`~gisthoming.sim.runs.TrialConfig` the options describe."""
+    from gisthoming.sim.engine import CameraConfig
+    from gisthoming.sim.robot import DriveConfig
+    from gisthoming.sim.runs import TrialConfig
+    from gisthoming.sim.scoring import SuccessCriteria
+
+    try:
+        return TrialConfig(
+            camera=CameraConfig(width=args.width, height=args.height, hfov_deg=args.hfov),
+            drive=DriveConfig(actuation_noise=args.noise, wheel_slip=args.slip),
+            lateral_offset_m=args.lateral, heading_offset_deg=args.yaw,
+            criteria=SuccessCriteria(args.goal_tolerance, args.path_tolerance),
+        )
+    except ValueError as exc:
+        raise GisthomingError(str(exc)) from None
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run the trials; print the table (or JSON); exit 0 when every trial succeeded, else 1."""
+    from gisthoming.config import Config
+    from gisthoming.sim.experiment import builtin_scenes, run_experiment, truncate
+    from gisthoming.sim.recording import DashboardRecorder
+
+    if (args.world is None) != (args.route is None):
+        raise GisthomingError("--world and --route go together (an MJCF file and a CSV file)")
+    if args.scenario is None and args.world is None:
+        raise GisthomingError(f"give a scenario ({', '.join(SCENARIO_NAMES)}) or --world/--route")
+    if args.scenario is not None and args.world is not None:
+        raise GisthomingError("give either a scenario or --world/--route, not both")
+    if args.trials < 1:
+        raise GisthomingError(f"--trials must be >= 1, got {args.trials}")
+    outputs = [Path(p) for p in (args.output, args.plot, args.save_route) if p]
+    for path in outputs:
+        _check_output(path)
+    if args.plot:
+        from gisthoming.evaluation.plots import require_matplotlib
+
+        require_matplotlib()  # fail now, not after the trials
+    tc = trial_config(args)
+    changes: dict[str, Any] = {}
+    if args.paths is not None:
+        changes["teach.path_offsets"] = args.paths
+    if args.threshold is not None:
+        changes["teach.threshold_rad"] = args.threshold
+    config = Config().replace(**changes) if changes else Config()
+    repeat = None
+    if args.thesis:
+        repeat = dataclasses.replace(config.repeat, localize_at="path", refine_heading=False,
+                                     recover=False)
+    if args.world is not None:
+        from gisthoming.sim.engine import user_scene
+
+        scene = user_scene(args.world, args.route)
+        scene = dataclasses.replace(scene, waypoints=truncate(scene.waypoints, args.length))
+        teach_scene, repeat_scene = scene, scene
+    else:
+        teach_scene, repeat_scene = builtin_scenes(args.scenario, seed=args.seed,
+                                                   length_m=args.length)
+    recorders: list[DashboardRecorder] = []
+
+    def watch(route: Any) -> DashboardRecorder:
+        recorders.append(DashboardRecorder(route.segments, args.video, fps=tc.camera.rate_hz))
+        return recorders[0]
+
+    try:
+        report = run_experiment(teach_scene, repeat_scene, trials=args.trials, seed=args.seed,
+                                config=config, trial=tc, repeat=repeat,
+                                progress=_progress(args.quiet),
+                                watch=watch if args.video else None)
+    except BaseException:
+        for r in recorders:
+            r.discard()
+        raise
+    for r in recorders:
+        r.close()
+    if args.save_route:
+        from gisthoming.routefile import save_route
+
+        save_route(report.teach.route, args.save_route)
+    if args.plot:
+        _plot(report, teach_scene, tc, Path(args.plot))
+    if args.output:
+        from gisthoming.evaluation.cli import write_json_atomic
+
+        data = report.to_dict()
+        data["taught_path"] = report.teach.trajectory.round(4).tolist()
+        data["repeat_paths"] = [t.trajectory.round(4).tolist() for t in report.trials]
+        write_json_atomic(Path(args.output), data)
+    if args.json:
+        print(json.dumps(report.to_dict(per_trial=False)))
+    else:
+        print(table(report))
+        for what, path in (("results", args.output), ("plot", args.plot),
+                           ("video", args.video), ("route", args.save_route)):
+            if path:
+                print(f"wrote {what} {path}")
+    return 0 if report.summary.successes == report.summary.trials else 1
+
+
+def _plot(report: Any, scene: Any, tc: Any, path: Path) -> None:
+    from gisthoming.sim.engine import Simulator
+    from gisthoming.sim.plots import plot_top_down
+
+    with Simulator(scene, tc.camera) as sim:
+        footprints = sim.footprints()
+    s = report.summary
+    plot_top_down(
+        path, footprints=footprints, taught=report.teach.trajectory, trials=report.trials,
+        goal_tolerance_m=tc.criteria.goal_tolerance_m,
+        title=f"{report.scenario}: {s.successes}/{s.trials} succeeded, cross-track mean "
+        f"{s.cross_track_mean_m:.2f} m, max {s.cross_track_max_m:.2f} m",
+    )
+
+
+def table(report: Any) -> str:
+    """The printed result table of a :class:`~gisthoming.sim.experiment.Report`."""
+    s = report.summary
+    d = report.to_dict(per_trial=False)
+    lines = [
+        f"{report.scenario}: taught {d['path_length_m']:.1f} m in {d['teach_frames']} frames "
+        f"({d['settings']['teach_lighting']}), {d['segments']} segments per path "
+        f"({d['segments_per_m']:.1f}/m), route {report.route_bytes / 1024:.0f} KB; repeated "
+        f"{s.trials}x ({d['settings']['repeat_lighting']})",
+        f"{'trial':>5} {'ok':>3} {'xtrack mean':>11} {'xtrack max':>10} {'goal err':>8} "
+        f"{'segments':>9} {'frames':>6} {'fps':>5}  result",
+    ]
+    for t in report.trials:
+        sc = t.score
+        lines.append(
+            f"{t.index:>5} {'yes' if sc.success else 'NO':>3} {sc.cross_track_mean_m:>9.3f} m "
+            f"{sc.cross_track_max_m:>8.3f} m {sc.goal_error_m:>6.2f} m "
+            f"{sc.segments_reached:>4}/{sc.segments:<4} {sc.frames:>6} {t.timing.fps:>5.0f}  "
+            f"{sc.reason}"
+        )
+    rt, tt = d["timing"]["repeat"], d["timing"]["teach"]
+    lines.append(
+        f"success {s.successes}/{s.trials} ({s.success_rate:.0%}); cross-track mean "
+        f"{s.cross_track_mean_m:.3f} m, max {s.cross_track_max_m:.3f} m; median goal error "
+        f"{s.goal_error_m:.2f} m"
+    )
+    lines.append(
+        f"per frame: render {tt['render_ms']:.1f} ms (teach) / {rt['render_ms']:.1f} ms "
+        f"(repeat), gisthoming {tt['gisthoming_ms']:.1f} / {rt['gisthoming_ms']:.1f} ms; "
+        f"{tt['fps']:.0f} / {rt['fps']:.0f} frames/s"
+    )
+    return "\n".join(lines)

@@ -1,0 +1,212 @@
+"""A scenario's experiment: teach once, repeat N seeded trials, summarize (thesis 4.3).
+
+As in the thesis, every trial repeats the same taught route. A built-in scenario is taught under
+its teach lighting and repeated under its repeat lighting (``outdoor``: afternoon, then the next
+morning); a user's world (``--world FILE.xml --route FILE.csv``) is taught and repeated as the
+file describes it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gisthoming.config import Config, RepeatConfig
+from gisthoming.route import Route
+from gisthoming.sim.engine import SceneSource, Simulator
+from gisthoming.sim.runs import (
+    FrameCallback,
+    TeachRun,
+    Timing,
+    Trial,
+    TrialConfig,
+    repeat_trial,
+    teach_run,
+)
+from gisthoming.sim.runs import route_bytes as measure_route_bytes
+from gisthoming.sim.scoring import Polyline, Summary, summarize
+
+ProgressFactory = Callable[[int | None, str], Any]
+
+
+def builtin_scenes(name: str, *, seed: int = 0, length_m: float | None = None
+                   ) -> tuple[SceneSource, SceneSource]:
+    """The teach and repeat scenes of a built-in scenario (see :mod:`gisthoming.sim.worlds`).
+
+    ``length_m`` cuts the route to its first ``length_m`` metres.
+    """
+    from gisthoming.sim.worlds import build_world, lightings
+
+    teach_light, repeat_light = lightings(name)
+    scenes = []
+    for light in (teach_light, repeat_light):
+        w = build_world(name, seed=seed, lighting=light)
+        scenes.append(SceneSource(name=name, waypoints=truncate(w.waypoints, length_m),
+                                  mjcf=w.mjcf, assets=w.assets, lighting=w.lighting))
+    return scenes[0], scenes[1]
+
+
+def truncate(waypoints: np.ndarray[Any, Any], length_m: float | None) -> np.ndarray[Any, Any]:
+    """The first ``length_m`` metres of a waypoint path, shape (k, 2) (all if None)."""
+    if length_m is None:
+        return waypoints
+    if length_m <= 0:
+        raise ValueError(f"route length must be > 0 m, got {length_m}")
+    line = Polyline(waypoints)
+    keep = line.points[line.arc <= length_m]
+    if line.arc[-1] > length_m:
+        end = np.array([np.interp(length_m, line.arc, line.points[:, k]) for k in (0, 1)])
+        keep = np.vstack([keep, end])
+    return keep
+
+
+@dataclass
+class Report:
+    """Everything one ``gisthoming simulate`` run measured.
+
+    Attributes
+    ----------
+    scenario : str
+    teach : TeachRun
+    trials : list of Trial
+    summary : Summary
+    route_bytes : int
+        Size of the route file.
+    settings : dict
+        What was run (seed, offsets, noise, camera, repeat options).
+    teach_timing, repeat_timing : Timing
+    """
+
+    scenario: str
+    teach: TeachRun
+    trials: list[Trial]
+    summary: Summary
+    route_bytes: int
+    settings: dict[str, Any] = field(default_factory=dict)
+    teach_timing: Timing = field(default_factory=Timing)
+    repeat_timing: Timing = field(default_factory=Timing)
+
+    @property
+    def segments(self) -> int:
+        """Segments of the route (median over paths)."""
+        return int(np.median(self.teach.route.segments))
+
+    def to_dict(self, *, per_trial: bool = True) -> dict[str, Any]:
+        """JSON-ready summary (the ``--json`` output)."""
+        length = self.teach.length_m
+        out: dict[str, Any] = {
+            "scenario": self.scenario,
+            "trials": self.summary.trials,
+            "successes": self.summary.successes,
+            "success_rate": round(self.summary.success_rate, 4),
+            "cross_track_mean_m": round(self.summary.cross_track_mean_m, 4),
+            "cross_track_max_m": round(self.summary.cross_track_max_m, 4),
+            "goal_error_m": round(self.summary.goal_error_m, 4),
+            "route_bytes": self.route_bytes,
+            "segments": self.segments,
+            "segments_per_path": list(self.teach.route.segments),
+            "path_length_m": round(length, 3),
+            "segments_per_m": round(self.segments / length, 3) if length > 0 else None,
+            "teach_frames": self.teach.timing.frames,
+            "teach_collisions": self.teach.collisions,
+            "timing": {
+                "teach": _timing_dict(self.teach_timing),
+                "repeat": _timing_dict(self.repeat_timing),
+            },
+            "settings": self.settings,
+        }
+        if per_trial:
+            out["per_trial"] = [
+                {"trial": t.index, "start": {"x": round(t.start.x, 4), "y": round(t.start.y, 4),
+                                             "yaw_deg": round(float(np.degrees(t.start.yaw)), 3)},
+                 "collisions": t.collisions, "fps": round(t.timing.fps, 2), **t.score.to_dict()}
+                for t in self.trials
+            ]
+        return out
+
+
+def _timing_dict(t: Timing) -> dict[str, Any]:
+    ms = t.per_frame_ms()
+    return {"frames": t.frames, "seconds": round(t.total_s, 3), "fps": round(t.fps, 2),
+            **{k: round(v, 3) for k, v in ms.items()}}
+
+
+def run_experiment(
+    teach_scene: SceneSource,
+    repeat_scene: SceneSource,
+    *,
+    trials: int = 20,
+    seed: int = 0,
+    config: Config | None = None,
+    trial: TrialConfig | None = None,
+    repeat: RepeatConfig | None = None,
+    progress: ProgressFactory | None = None,
+    watch: Callable[[Route], FrameCallback] | None = None,
+) -> Report:
+    """Teach ``teach_scene`` once and repeat it ``trials`` times in ``repeat_scene``.
+
+    Parameters
+    ----------
+    teach_scene, repeat_scene : SceneSource
+    trials : int
+        At least 1.
+    seed : int
+    config : Config, optional
+        gisthoming's configuration for teaching.
+    trial : TrialConfig, optional
+    repeat : RepeatConfig, optional
+        Overrides the route's repeat settings.
+    progress : callable, optional
+        ``progress(total, description)`` returns a tqdm-like bar (context manager).
+    watch : callable, optional
+        ``watch(route)`` returns the ``on_frame`` callback of the first trial (e.g. a
+        :class:`~gisthoming.sim.recording.DashboardRecorder`).
+    """
+    if trials < 1:
+        raise ValueError(f"trials must be >= 1, got {trials}")
+    tc = trial or TrialConfig()
+    cfg = config or Config()
+    with Simulator(teach_scene, tc.camera) as sim:
+        bar = progress(None, "teach") if progress else None
+        try:
+            taught = teach_run(sim, cfg, tc, seed=seed, progress=bar)
+        finally:
+            if bar is not None:
+                bar.close()
+    on_frame = watch(taught.route) if watch is not None else None
+    results: list[Trial] = []
+    repeat_timing = Timing()
+    with Simulator(repeat_scene, tc.camera) as sim:
+        for k in range(trials):
+            bar = progress(None, f"repeat {k + 1}/{trials}") if progress else None
+            try:
+                t = repeat_trial(sim, taught, tc, index=k, seed=seed, repeat=repeat,
+                                 on_frame=on_frame if k == 0 else None, progress=bar)
+            finally:
+                if bar is not None:
+                    bar.close()
+            results.append(t)
+            repeat_timing.add(t.timing)
+    settings = {
+        "seed": seed,
+        "teach_lighting": teach_scene.lighting,
+        "repeat_lighting": repeat_scene.lighting,
+        "trial": _plain(dataclasses.asdict(tc)),
+        "paths": list(taught.route.config.teach.path_offsets),
+        "repeat": _plain(dataclasses.asdict(repeat or taught.route.config.repeat)),
+    }
+    return Report(
+        scenario=teach_scene.name, teach=taught, trials=results,
+        summary=summarize([t.score for t in results]),
+        route_bytes=measure_route_bytes(taught.route), settings=settings,
+        teach_timing=taught.timing, repeat_timing=repeat_timing,
+    )
+
+
+def _plain(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else _plain(v) if isinstance(v, dict) else v
+            for k, v in d.items()}

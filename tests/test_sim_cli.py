@@ -1,0 +1,119 @@
+"""``gisthoming simulate`` on a user's world (MJCF + waypoint CSV), and its bad-input errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import pytest
+
+pytest.importorskip("mujoco")
+
+from gisthoming.cli import main
+
+# A 2.2 m wide corridor with textured walls (MuJoCo's built-in procedural textures).
+CORRIDOR = """
+<mujoco model="user-corridor">
+  <visual><quality offsamples="0"/><headlight ambient=".4 .4 .4" diffuse=".5 .5 .5"/></visual>
+  <asset>
+    <texture name="floor" type="2d" builtin="checker" rgb1=".3 .3 .35" rgb2=".6 .6 .6"
+             width="256" height="256"/>
+    <material name="floor" texture="floor" texrepeat="8 8"/>
+    <texture name="left" type="2d" builtin="checker" rgb1=".8 .2 .2" rgb2=".2 .2 .8"
+             width="256" height="256" mark="random" random="0.05" markrgb="1 1 0"/>
+    <material name="left" texture="left" texrepeat="6 1"/>
+    <texture name="right" type="2d" builtin="gradient" rgb1=".9 .9 .3" rgb2=".1 .5 .1"
+             width="256" height="256" mark="random" random="0.1" markrgb="0 0 0"/>
+    <material name="right" texture="right" texrepeat="4 1"/>
+  </asset>
+  <worldbody>
+    <light pos="3 0 3" dir="0 0 -1" castshadow="false"/>
+    <geom type="plane" size="10 10 .1" material="floor"/>
+    <geom type="box" pos="3 1.1 1" size="5 .05 1" material="left"/>
+    <geom type="box" pos="3 -1.1 1" size="5 .05 1" material="right"/>
+    <geom type="box" pos="8 0 1" size=".05 1.1 1" rgba=".3 .7 .7 1"/>
+    <geom type="box" pos="2 0.8 .3" size=".2 .2 .3" rgba=".9 .5 .1 1"/>
+    <geom type="cylinder" pos="4 -0.8 .5" size=".15 .5" rgba=".2 .9 .3 1"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.fixture
+def world(tmp_path: Path) -> tuple[Path, Path]:
+    xml = tmp_path / "corridor.xml"
+    xml.write_text(CORRIDOR)
+    route = tmp_path / "route.csv"
+    route.write_text("x,y\n0,0\n3,0\n")
+    return xml, route
+
+
+def test_simulate_a_user_world_end_to_end(world: tuple[Path, Path], tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    xml, route = world
+    out = tmp_path / "out"
+    out.mkdir()
+    code = main(["simulate", "--world", str(xml), "--route", str(route), "--trials", "2",
+                 "--seed", "3", "--json", "-q", "--plot", str(out / "top.png"),
+                 "--video", str(out / "dash.mp4"), "--output", str(out / "res.json"),
+                 "--save-route", str(out / "c.route")])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0, summary
+    for key in ("scenario", "trials", "success_rate", "cross_track_mean_m", "cross_track_max_m",
+                "goal_error_m", "route_bytes", "segments"):
+        assert key in summary
+    assert summary["scenario"] == "corridor" and summary["trials"] == 2
+    assert summary["success_rate"] == 1.0
+    assert summary["cross_track_max_m"] < 0.6
+    assert summary["route_bytes"] == (out / "c.route").stat().st_size
+    assert sorted(p.name for p in out.iterdir()) == ["c.route", "dash.mp4", "res.json",
+                                                     "top.png"]
+    video = cv2.VideoCapture(str(out / "dash.mp4"))
+    assert video.get(cv2.CAP_PROP_FRAME_COUNT) > 50
+    assert video.get(cv2.CAP_PROP_FRAME_WIDTH) == 2 * 640
+    results = json.loads((out / "res.json").read_text())
+    assert len(results["per_trial"]) == 2 and len(results["repeat_paths"]) == 2
+    assert results["settings"]["seed"] == 3
+    assert cv2.imread(str(out / "top.png")) is not None
+
+
+def test_same_seed_same_trials(world: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
+                               ) -> None:
+    xml, route = world
+    args = ["simulate", "--world", str(xml), "--route", str(route), "--trials", "1", "--json",
+            "-q", "--length", "1.5", "--width", "320", "--height", "240"]
+    runs = []
+    for seed in ("5", "5", "6"):
+        main([*args, "--seed", seed])
+        d = json.loads(capsys.readouterr().out)
+        runs.append((d["cross_track_mean_m"], d["goal_error_m"], d["segments"]))
+    assert runs[0] == runs[1]
+    assert runs[0] != runs[2]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--world", "W"], "--world and --route go together"),
+        ([], "give a scenario"),
+        (["hallway", "--world", "W", "--route", "R"], "not both"),
+        (["--world", "W", "--route", "R", "--trials", "0"], "--trials must be >= 1"),
+        (["--world", "missing.xml", "--route", "R"], "no such world file: missing.xml"),
+        (["--world", "W", "--route", "missing.csv"], "cannot read route missing.csv"),
+        (["--world", "W", "--route", "R", "--output", "no/such/dir/r.json"], "does not exist"),
+        (["--world", "W", "--route", "R", "--noise", "-1"], "actuation_noise"),
+        (["--world", "W", "--route", "R", "--hfov", "0"], "hfov"),
+    ],
+)
+def test_bad_input_is_one_line(world: tuple[Path, Path], extra: list[str], message: str,
+                               capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                               monkeypatch: pytest.MonkeyPatch) -> None:
+    xml, route = world
+    monkeypatch.chdir(tmp_path)
+    argv = ["simulate"] + [str(xml) if a == "W" else str(route) if a == "R" else a
+                           for a in extra]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gisthoming: error:") and message in err
+    assert len(err.strip().splitlines()) == 1

@@ -17,7 +17,7 @@ from gisthoming.control import heading_angle, steer
 from gisthoming.repeat import Repeater, RepeatResult, fuse_headings
 from gisthoming.route import Route
 from gisthoming.synthetic import SyntheticRun
-from gisthoming.teach import teach
+from gisthoming.teach import Teacher, teach
 
 F_PX = (320 / 2) / math.tan(math.radians(30))  # focal length of the 320-px, 60-degree camera
 
@@ -410,3 +410,39 @@ def test_a_lost_path_finds_the_others(
         assert abs(taught[1] - k) <= 3
     else:
         assert taught[1] < k - 10
+
+
+# --- taught motion: curvature feed-forward and rotation prior --------------------------------
+
+
+def _route_with_motion(frames: list[np.ndarray], rate: float | None, speed: float = 0.3) -> Route:
+    teacher = Teacher()
+    for k, image in enumerate(frames):
+        teacher.add(image, timestamp=0.1 * k if rate is not None else None,
+                    forward_speed=speed if rate is not None else None, turn_rate=rate)
+    return teacher.finish()
+
+
+def test_taught_curvature_and_yaw_per_segment(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    from gisthoming.repeat import segment_curvature, segment_yaw
+
+    route = _route_with_motion(synthetic_runs[0].frames, rate=0.15)
+    for p, path in enumerate(route.paths):
+        np.testing.assert_allclose(segment_curvature(route, p), 0.5)  # 0.15 rad/s / 0.3 m/s
+        np.testing.assert_allclose(segment_yaw(route, p), 0.015 * path.start_frames, atol=1e-12)
+    bare = _route_with_motion(synthetic_runs[0].frames, rate=None)
+    assert not segment_curvature(bare, 0).any() and not segment_yaw(bare, 0).any()
+
+
+def test_feedforward_adds_the_taught_turn_and_the_thesis_controller_does_not(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    route = _route_with_motion(synthetic_runs[0].frames, rate=0.15)
+    frame = synthetic_runs[0].frames[3]
+    with_ff = Repeater(route).step(frame)
+    thesis = Repeater(route, control=ControlConfig(feedforward=False)).step(frame)
+    assert with_ff.heading_rad == pytest.approx(thesis.heading_rad)
+    assert with_ff.command.angular - thesis.command.angular == pytest.approx(0.5 * 0.3, abs=1e-9)
+    assert steer(0.0, ControlConfig(), curvature=10.0).angular == ControlConfig().max_angular

@@ -189,9 +189,11 @@ class RepeatConfig:
     ``"aligned"`` (default) goes one step further: each candidate segment is compared at its
     own best alignment, found by its keyframe within ``align_px`` pixels of the fused heading,
     so a segment further along the route is not judged through a window aligned to the
-    segment being left. ``align_px`` (working-image pixels, 48 = about 5 degrees at the
-    default 600 px / 60 degrees) must cover the rotation between the segments of the window:
-    in a tight turn the segments i..i+4 face directions several degrees apart.
+    segment being left. In a tight turn the segments i..i+4 face directions several degrees
+    apart, more than ``align_px``: with ``rotation_prior`` (default) and a route that recorded
+    its motion (timestamps and turn rates), each candidate's alignment is centred at the fused
+    heading minus the rotation the route was taught with between the current segment and the
+    candidate. Routes without recorded motion align around the fused heading alone.
     ``recover`` lets a path whose place along the route disagrees with another path's also
     score the segments around that other place, and move there if they explain its view
     better (see :meth:`gisthoming.repeat.Repeater._recover`); False = the thesis's
@@ -207,7 +209,8 @@ class RepeatConfig:
     refine_heading: bool = True
     recover: bool = True
     localize_at: Literal["aligned", "fused", "path"] = "aligned"
-    align_px: int = 48
+    align_px: int = 16
+    rotation_prior: bool = True
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -227,6 +230,10 @@ class RepeatConfig:
             )
         if self.align_px < 0:
             raise ConfigError(f"repeat.align_px must be >= 0, got {self.align_px}")
+        if not isinstance(self.rotation_prior, bool):
+            raise ConfigError(
+                f"repeat.rotation_prior must be true or false, got {self.rotation_prior}"
+            )
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ frame).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -209,6 +210,27 @@ def segment_curvature(route: Route, p: int) -> NDArray[np.float64]:
     return out
 
 
+def segment_yaw(route: Route, p: int) -> NDArray[np.float64]:
+    """Taught heading (rad, positive = left, 0 at the first frame) at each segment's start.
+
+    Integrated from the route's recorded turn rates and timestamps; zeros where either is
+    unknown (so a route without recorded motion gets no rotation prior).
+
+    Returns
+    -------
+    ndarray, shape (n_segments,)
+    """
+    motion = route.motion
+    dt = np.diff(np.asarray(motion.timestamps, dtype=np.float64), prepend=np.nan)
+    rate = np.asarray(motion.turn_rate, dtype=np.float64)
+    # The turn rate of frame k-1 acts until frame k.
+    step = np.where(np.isfinite(dt) & (dt > 0) & np.isfinite(np.roll(rate, 1)),
+                    dt * np.roll(rate, 1), 0.0)
+    if len(step):
+        step[0] = 0.0
+    return np.cumsum(step)[route.paths[p].start_frames]
+
+
 class Repeater:
     """Follows a taught route: call :meth:`step` with each new frame.
 
@@ -248,6 +270,8 @@ class Repeater:
         per_segment = float(np.median([route.n_frames / p.n_segments for p in route.paths]))
         self._recover_tolerance = max(1.0, span * per_segment)
         self._curvature = [segment_curvature(route, p) for p in range(route.n_paths)]
+        px_per_rad = cfg.image.width / math.radians(self.config.control.hfov_deg)
+        self._yaw_px = [segment_yaw(route, p) * px_per_rad for p in range(route.n_paths)]
         self.reset(start_segment)
 
     def reset(self, segment: int = 0) -> None:
@@ -364,9 +388,19 @@ class Repeater:
             return localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
         lo, hi = local_window(path, i, rcfg.window_behind, rcfg.window_ahead)
         r = rcfg.align_px
-        lefts = np.arange(max(int(w.search_lefts[0]), left - r),
-                          min(int(w.search_lefts[-1]), left + r) + 1)
+        # Where each candidate's content should be: at the fused heading, minus the rotation
+        # taught between segment i and the candidate (a segment taught facing further left
+        # appears further left). Zero without recorded motion.
+        centres = np.full(hi - lo, float(left))
+        if rcfg.rotation_prior:
+            yaw = self._yaw_px[p]
+            centres -= yaw[lo:hi] - yaw[i]
+        first, last = int(w.search_lefts[0]), int(w.search_lefts[-1])
+        centres = np.clip(np.round(centres), first, last).astype(np.int64)
+        lefts = np.arange(max(first, int(centres.min()) - r), min(last, int(centres.max()) + r) + 1)
         sims = maps.similarity_curves(path.keyframes[lo:hi], lefts, w.width)
+        outside = np.abs(lefts[None, :] - centres[:, None]) > r
+        sims = np.where(outside, -np.inf, sims)
         d = maps.descriptors(lefts[np.argmax(sims, axis=1)], w.width)
         return localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
 

@@ -264,8 +264,8 @@ class Simulator:
     def _add_robot(self, spec: Any) -> None:
         mj = self.mujoco
         cam = self.camera
-        spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, cam.width)
-        spec.visual.global_.offheight = max(spec.visual.global_.offheight, cam.height)
+        spec.visual.global_.offwidth = cam.width  # a larger buffer costs time per frame
+        spec.visual.global_.offheight = cam.height
         spec.option.disableflags |= mj.mjtDisableBit.mjDSBL_FILTERPARENT
         body = spec.worldbody.add_body(name=ROBOT_BODY, mocap=True)
         body.add_geom(name=f"{ROBOT_BODY}_base", type=mj.mjtGeom.mjGEOM_BOX,

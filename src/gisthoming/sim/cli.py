@@ -53,6 +53,8 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--save-route", metavar="FILE.route", help="write the taught route")
     s.add_argument("--paths", type=_offsets, help="window offsets in px (-75,0,75; 0 = one path)")
     s.add_argument("--threshold", type=float, help="segment threshold in rad (0.1)")
+    s.add_argument("--config", metavar="FILE.json",
+                   help="gisthoming configuration sections, as for 'gisthoming teach --config'")
     s.add_argument("--thesis", action="store_true",
                    help="repeat with the thesis's Algorithm 2 (no gisthoming improvements)")
     s.add_argument("--lateral", type=float, default=0.3, help="largest start offset, m (0.3)")
@@ -106,7 +108,6 @@ def trial_config(args: argparse.Namespace) -> Any:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the trials; print the table (or JSON); exit 0 when every trial succeeded, else 1."""
-    from gisthoming.config import Config
     from gisthoming.sim.experiment import builtin_scenes, run_experiment, truncate
     from gisthoming.sim.recording import DashboardRecorder
 
@@ -131,11 +132,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         changes["teach.path_offsets"] = args.paths
     if args.threshold is not None:
         changes["teach.threshold_rad"] = args.threshold
-    config = Config().replace(**changes) if changes else Config()
+    from gisthoming.cli import _config_from_args
+
+    base = _config_from_args(argparse.Namespace(config=args.config))
+    config = base.replace(**changes) if changes else base
     repeat = None
     if args.thesis:
         repeat = dataclasses.replace(config.repeat, localize_at="path", refine_heading=False,
                                      recover=False)
+        config = config.replace(**{"control.feedforward": False})
     if args.world is not None:
         from gisthoming.sim.engine import user_scene
 
@@ -230,6 +235,7 @@ def table(report: Any) -> str:
     lines.append(
         f"per frame: render {tt['render_ms']:.1f} ms (teach) / {rt['render_ms']:.1f} ms "
         f"(repeat), gisthoming {tt['gisthoming_ms']:.1f} / {rt['gisthoming_ms']:.1f} ms; "
-        f"{tt['fps']:.0f} / {rt['fps']:.0f} frames/s"
+        f"{tt['fps']:.0f} / {rt['fps']:.0f} frames/s; wall time teach {tt['seconds']:.1f} s, "
+        f"repeats {rt['seconds']:.1f} s"
     )
     return "\n".join(lines)

@@ -51,6 +51,7 @@ def run_sim_demo(out: Path, *, scenario: str = DEFAULT_SCENARIO, quiet: bool = F
     if thesis:
         repeat = dataclasses.replace(config.repeat, localize_at="path", refine_heading=False,
                                      recover=False)
+        config = config.replace(**{"control.feedforward": False})
     video = out / "dashboard.mp4"
     recorders: list[DashboardRecorder] = []
 

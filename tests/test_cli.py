@@ -230,6 +230,7 @@ def test_info_text(route: Path, default_info: dict[str, Any]) -> None:
     assert "paths           3 (window centres at -75, 0, 75 px)" in text
     assert f"{route.stat().st_size} bytes" in text and "(float16)" in text
     assert "segments        " + ", ".join(map(str, default_info["segments"])) in text
+    assert "heading         templates of 20 columns, 1600 floats" in text
     assert "motion          not recorded" in text
 
 
@@ -593,20 +594,22 @@ def bad_routes(route: Path, folders: tuple[Path, Path],
     data = route.read_bytes()
     (root / "truncated.route").write_bytes(data[: len(data) // 2])
     (root / "image.route").write_bytes((folders[0] / "frame_0.png").read_bytes())
-    rebuild_route(route, root / "v1.route")
-    rebuild_route(route, root / "v2.route", format_version=2)
+    rebuild_route(route, root / "current.route")
+    rebuild_route(route, root / "v3.route", format_version=3)
     return {
         "missing": root / "missing.route",
         "truncated": root / "truncated.route",
         "image": root / "image.route",
-        "v1": root / "v1.route",
-        "v2": root / "v2.route",
+        "current": root / "current.route",
+        "v3": root / "v3.route",
     }
 
 
-def test_rebuilt_route_with_format_version_1_still_loads(bad_routes: dict[str, Path]) -> None:
-    """Control for the version-2 case: the rebuild itself keeps the file valid."""
-    assert info_json(bad_routes["v1"])["paths"] == 3
+def test_rebuilt_route_with_the_current_format_version_still_loads(
+    bad_routes: dict[str, Path],
+) -> None:
+    """Control for the version-3 case: the rebuild itself keeps the file valid."""
+    assert info_json(bad_routes["current"])["paths"] == 3
 
 
 @pytest.mark.parametrize("command", ["info", "repeat"])
@@ -616,7 +619,7 @@ def test_rebuilt_route_with_format_version_1_still_loads(bad_routes: dict[str, P
         ("missing", "no such route file"),
         ("truncated", "truncated or corrupt"),
         ("image", "not a gisthoming route file"),
-        ("v2", "upgrade gisthoming"),
+        ("v3", "upgrade gisthoming"),
     ],
 )
 def test_bad_route_files(
@@ -630,8 +633,8 @@ def test_bad_route_files(
     run = run_cli if case == "truncated" else functools.partial(run_main, capsys)
     line = assert_user_error(run(*args), mentions=mentions)
     assert str(path) in line
-    if case == "v2":
-        assert "format version 2" in line
+    if case == "v3":
+        assert "format version 3" in line
     assert listing(tmp_path) == []  # no log written
 
 

@@ -38,8 +38,31 @@ def test_defaults_are_table_4_1() -> None:
     assert c.teach.n_paths == 3
     # Localization window [i - 1, i + 4]: 1 behind, 4 ahead.
     assert (c.repeat.window_behind, c.repeat.window_ahead) == (1, 4)
-    assert c.repeat.fusion == "weighted_mean"
     assert c.validate() is c
+
+
+def test_heading_defaults_are_the_improvements() -> None:
+    """The heading defaults depart from the thesis; its settings remain selectable."""
+    c = Config()
+    assert c.teach.heading_columns == 20
+    assert c.teach.heading_size(c.gist) == 20 * 20 * 4
+    assert c.repeat.fusion == "combined"
+    assert c.repeat.heading_similarity == "normalized"
+    assert c.repeat.heading_template == "fine"
+    thesis = Config.from_dict(
+        {
+            "teach": {"heading_columns": 0},
+            "repeat": {
+                "fusion": "weighted_mean",
+                "heading_similarity": "cosine",
+                "heading_template": "keyframe",
+            },
+        }
+    )
+    assert thesis.teach.heading_columns == 0 and thesis.teach.heading_size(thesis.gist) == 0
+    assert thesis.repeat.fusion == "weighted_mean"
+    assert thesis.repeat.heading_similarity == "cosine"
+    assert thesis.repeat.heading_template == "keyframe"
 
 
 @pytest.mark.parametrize(
@@ -70,10 +93,15 @@ def test_defaults_are_table_4_1() -> None:
         ("teach.threshold_rad", float("nan")),
         ("teach.n_components", -1),
         ("teach.storage", "float64"),
+        ("teach.heading_columns", 1),
+        ("teach.heading_columns", -3),
+        ("teach.heading_columns", 301),
         ("repeat.window_behind", -1),
         ("repeat.window_ahead", -2),
         ("repeat.max_shift_px", -1),
         ("repeat.fusion", "mean"),
+        ("repeat.heading_similarity", "ncc"),
+        ("repeat.heading_template", "window"),
         ("repeat.finish_segments", -1),
         ("repeat.finish_rule", "most"),
         ("repeat.localize_at", "centre"),
@@ -125,6 +153,9 @@ def test_round_trip() -> None:
             "teach.threshold_rad": 0.2,
             "repeat.max_shift_px": 80,
             "repeat.fusion": "weighted_median",
+            "repeat.heading_similarity": "cosine",
+            "repeat.heading_template": "keyframe",
+            "teach.heading_columns": 12,
             "control.gain": 0.5,
         }
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import pytest
 
 from gisthoming.config import GistConfig, ImageConfig
 from gisthoming.errors import FrameError
-from gisthoming.gist import GistExtractor, GistMaps
+from gisthoming.gist import GistExtractor, GistMaps, normalize_descriptors
 from gisthoming.preprocess import working_image
 from gisthoming.synthetic import SyntheticRun
 
@@ -233,3 +234,79 @@ def test_working_image_keeps_grey_values() -> None:
 def test_working_image_rejects_bad_frames(bad: object) -> None:
     with pytest.raises(FrameError):
         working_image(bad, ImageConfig())  # type: ignore[arg-type]
+
+
+# --- normalised-structure similarity (heading templates) ---------------------------------
+
+
+def _transformed_brute_force(
+    maps: GistMaps, template: np.ndarray, lefts: np.ndarray, width: int, columns: int
+) -> np.ndarray:
+    f, rows = maps.integral.shape[:2]
+    windows = normalize_descriptors(maps.descriptors(lefts, width, columns), f, columns, rows)
+    key = normalize_descriptors(template[None], f, columns, rows)[0]
+    out: np.ndarray = windows @ key
+    return out
+
+
+@pytest.mark.parametrize(("window_width", "columns"), [(300, 20), (300, 24), (250, 6), (97, 7)])
+def test_normalized_curves_are_brute_force(
+    window_width: int, columns: int, synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+    fast: GistExtractor,
+) -> None:
+    """Equal-width (strided) and unequal-width cells give the transform-then-cosine values."""
+    teach_frames, repeat_frames = synthetic_runs[0].frames, synthetic_runs[1].frames
+    keys = np.stack(
+        [_maps(fast, teach_frames[k]).descriptor(150, window_width, columns) for k in (5, 30)]
+    )
+    maps = _maps(fast, repeat_frames[12])
+    lefts = [np.arange(0, 601 - window_width), np.array([3, 140, 600 - window_width, 141])]
+    curves = maps.normalized_curves(keys, lefts, window_width, columns)
+    for key, x, curve in zip(keys, lefts, curves, strict=True):
+        brute = _transformed_brute_force(maps, key, x, window_width, columns)
+        np.testing.assert_allclose(curve, brute, atol=2e-5)
+    assert np.ptp(curves[0]) > 0.2
+    pre = normalize_descriptors(keys, maps.integral.shape[0], columns, maps.grid[1])
+    again = maps.normalized_curves(pre, lefts, window_width, columns, transformed=True)
+    for a, b in zip(curves, again, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_normalized_similarity_ignores_cell_contrast(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], fast: GistExtractor
+) -> None:
+    """Scaling every filter's energy in each cell (e.g. brighter, snowier ground under one
+    cell) leaves the normalised similarity at 1 where the cosine drops."""
+    maps = _maps(fast, synthetic_runs[0].frames[20])
+    left, width, columns = 140, 300, 20
+    template = maps.descriptor(left, width, columns)
+    rate = np.diff(maps.integral, axis=2)  # per-column energy
+    gain = np.ones(rate.shape[2], np.float32)
+    edges = maps.cell_edges(left, width, columns)
+    rng = np.random.default_rng(0)
+    for a, b in itertools.pairwise(edges):
+        gain[a:b] = rng.uniform(0.2, 5.0)
+    changed = np.concatenate(
+        [np.zeros((*rate.shape[:2], 1), np.float32), np.cumsum(rate * gain, axis=2)], axis=2
+    ).astype(np.float32)
+    other = GistMaps(changed, maps.grid, blank=False)
+    lefts = np.array([left])
+    normalized = other.normalized_curves(template[None], [lefts], width, columns)[0]
+    assert normalized[0] == pytest.approx(1.0, abs=1e-5)
+    cosine = other.search_curves(template[None], [lefts], width, columns)[0]
+    assert cosine[0] < 0.95
+
+
+def test_normalized_curves_on_blank_and_flat_maps(fast: GistExtractor) -> None:
+    blank = fast.maps(np.zeros((200, 600), np.float32))
+    key = np.full(20 * 20 * 4, 1.0, np.float32)
+    out = blank.normalized_curves(key[None], [np.arange(301)], 300, 20)
+    assert out[0].shape == (301,) and not out[0].any()
+    # Responses constant along x: no horizontal structure anywhere, similarity 0 (not NaN).
+    f, r, w = 20, 4, 600
+    levels = np.arange(1, f * r + 1, dtype=np.float32).reshape(f, r, 1)
+    flat = GistMaps(levels * np.arange(w + 1, dtype=np.float32), (6, 4), blank=False)
+    curve = flat.normalized_curves(key[None], [np.arange(301)], 300, 20)[0]
+    assert np.isfinite(curve).all() and not curve.any()
+    # A template without horizontal structure gives 0 too.
+    assert not normalize_descriptors(key[None], 20, 20, 4).any()

@@ -13,9 +13,9 @@ import cv2
 import numpy as np
 import pytest
 
-from gisthoming.config import GistConfig, ImageConfig
+from gisthoming.config import GistConfig, ImageConfig, RepeatConfig
 from gisthoming.gist import GistExtractor, GistMaps
-from gisthoming.heading import path_windows, search_heading
+from gisthoming.heading import HeadingSearch, combine_searches, path_windows, search_heading
 from gisthoming.preprocess import working_image
 from gisthoming.repeat import Repeater
 from gisthoming.synthetic import CorridorWorld, render
@@ -149,3 +149,100 @@ def test_path_windows() -> None:
     clipped = path_windows(600, 300, (-75, 75), 100)
     assert clipped[0].search_lefts[0] == 0 and clipped[0].search_lefts[-1] == 175
     assert clipped[1].search_lefts[0] == 125 and clipped[1].search_lefts[-1] == 300
+
+
+# --- combined curves and the range of the side windows -------------------------------------
+
+
+def _search(offsets: np.ndarray, similarity: np.ndarray) -> HeadingSearch:
+    return HeadingSearch(
+        offsets.astype(np.int64), similarity.astype(np.float32), 0.0, 0.0, 0.0, False
+    )
+
+
+def test_combined_rule_on_a_hand_made_case() -> None:
+    """Two paths whose own peaks are wrong in opposite directions agree on +10 as a curve.
+
+    Path A peaks at -40 (0.9) and has 0.8 at +10; path B peaks at +60 (0.9) and has 0.8 at
+    +10. Averaging the peaks gives +10 only by luck of symmetry; weighting them by (max - min)
+    does not help either; the combined curve is 0.8 at +10 and at most (0.9 + 0.1) / 2 = 0.5
+    elsewhere.
+    """
+    x = np.arange(-50, 71)
+    a = np.full(x.size, 0.1)
+    b = np.full(x.size, 0.1)
+    a[x == -40], a[x == 10] = 0.9, 0.8
+    b[x == 60], b[x == 10] = 0.9, 0.8
+    combined = combine_searches([_search(x, a), _search(x, b)])
+    np.testing.assert_array_equal(combined.offsets, x)
+    assert combined.offset == pytest.approx(10.0, abs=0.5)
+    assert combined.peak == pytest.approx(0.8)
+    assert combined.similarity[x == -40][0] == pytest.approx(0.5)
+    assert not combined.at_edge
+    assert combined.weight == pytest.approx(0.8 - 0.1)
+
+
+def test_combined_rule_weights_offsets_that_fewer_paths_reach() -> None:
+    """Score = sum / sqrt(n * P): an offset reached by one path of two scores s / sqrt(2)."""
+    left = _search(np.arange(-10, 11), np.full(21, 0.5))  # reaches -10..10
+    right = _search(np.arange(0, 31), np.full(31, 0.5))  # reaches 0..30
+    right.similarity[30] = 0.9  # only this path reaches +30: 0.9 / sqrt(2) = 0.636
+    right.similarity[5] = 0.8  # both reach +5: (0.5 + 0.8) / 2 = 0.65
+    combined = combine_searches([left, right])
+    np.testing.assert_array_equal(combined.offsets, np.arange(-10, 31))
+    s = dict(zip(combined.offsets.tolist(), combined.similarity.tolist(), strict=True))
+    assert s[-10] == pytest.approx(0.5 / np.sqrt(2))
+    assert s[0] == pytest.approx(0.5)
+    assert s[5] == pytest.approx(0.65)
+    assert s[30] == pytest.approx(0.9 / np.sqrt(2))
+    assert combined.offset == pytest.approx(5.0, abs=0.5)
+    # Raise the lone path's peak enough and it wins, at the edge of the union.
+    right.similarity[30] = 0.95
+    again = combine_searches([left, right])
+    assert again.offset == 30.0 and again.at_edge
+
+
+def test_combined_rule_with_a_gap_and_flat_curves() -> None:
+    """Disjoint ranges (max_shift_px with far-apart windows): no sub-pixel step across the gap;
+    flat curves (a blank frame): offset 0, weight 0."""
+    lo = _search(np.arange(-20, -9), np.linspace(0.1, 0.6, 11))  # rising to -10
+    hi = _search(np.arange(10, 21), np.linspace(0.55, 0.1, 11))  # falling from +10
+    combined = combine_searches([lo, hi])
+    assert -10 in combined.offsets and 0 not in combined.offsets
+    assert combined.offset == -10.0  # the neighbours of -10 are -11 and +10: no parabola
+    flat = combine_searches([_search(np.arange(-5, 6), np.zeros(11))] * 3)
+    assert flat.offset == 0.0 and flat.weight == 0.0
+
+
+@pytest.mark.parametrize("shift", [-180, 180])
+def test_shift_beyond_the_centre_window_synthetic(shift: int) -> None:
+    """A rotation of 180 input px (169 working px) is beyond the centre window's +-150 search
+    and the thesis's fused estimate; the combined curve of the side windows recovers it."""
+    corridor = CorridorWorld(length_m=4.0).build()
+    photo = render(corridor, 1.0, 0.0, 0.0, width=1024, height=384, hfov_deg=90.0)
+    _check_big_shift(photo, shift)
+
+
+@pytest.mark.parametrize(("index", "shift"), [(0, -180), (0, 180), (100, 180)])
+def test_shift_beyond_the_centre_window_stromovka(
+    index: int, shift: int, shared_dir: Callable[..., Path]
+) -> None:
+    folder = shared_dir("datasets", "stromovka", "autumn")
+    photo = cv2.imread(str(sorted(folder.glob("*.jpg"))[index]))
+    assert photo is not None
+    _check_big_shift(photo, shift)
+
+
+def _check_big_shift(photo: np.ndarray, shift: int) -> None:
+    x0, y0 = 192, 72
+    route = teach([photo[y0 : y0 + CROP_H, x0 : x0 + CROP_W]])
+    current = photo[y0 : y0 + CROP_H, x0 - shift : x0 - shift + CROP_W]
+    result = Repeater(route).step(current)
+    assert result.heading_px == pytest.approx(shift, abs=TOL_PX)
+    # The centre window alone cannot reach it (offsets in working px, 600 per 640 input px).
+    assert np.abs(result.paths[1].search.offsets).max() < abs(shift) * 600 / CROP_W
+    thesis = RepeatConfig(
+        heading_template="keyframe", heading_similarity="cosine", fusion="weighted_mean"
+    )
+    old = Repeater(route, repeat=thesis).step(current)
+    assert abs(old.heading_px - shift) > 20.0

@@ -207,8 +207,16 @@ def test_reset(route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) 
         RepeatConfig(fusion="centre", finish_rule="majority"),
         RepeatConfig(localize_at="fused"),
         RepeatConfig(recover=False),
+        RepeatConfig(fusion="weighted_mean"),
+        RepeatConfig(heading_similarity="cosine"),
+        RepeatConfig(heading_template="keyframe"),
+        RepeatConfig(
+            heading_template="keyframe", heading_similarity="cosine", fusion="weighted_mean",
+            localize_at="path", refine_heading=False, recover=False,
+        ),
     ],
-    ids=["path", "thesis-order", "path+thesis-order", "median", "centre", "fused", "no-recover"],
+    ids=["path", "thesis-order", "path+thesis-order", "median", "centre", "fused", "no-recover",
+         "mean", "cosine", "keyframe", "thesis"],
 )
 def test_config_options_run(
     repeat: RepeatConfig, route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
@@ -228,6 +236,46 @@ def test_config_options_run(
     else:
         for r in results:
             assert [p.heading_segment for p in r.paths] == [p.segment for p in r.paths]
+
+
+def test_heading_settings_change_only_the_heading(
+    route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    """Localization and confidence come from the keyframes' own searches whatever the heading
+    template and similarity; the heading differs."""
+    frames = synthetic_runs[1].frames
+    default = _run(route, frames)
+    cosine = _run(
+        route, frames, repeat=RepeatConfig(heading_similarity="cosine", heading_template="keyframe")
+    )
+    differ = 0
+    for a, b in zip(default, cosine, strict=True):
+        assert [p.segment for p in a.paths] == [p.segment for p in b.paths]
+        assert a.confidence == pytest.approx(b.confidence, abs=1e-9)
+        differ += abs(a.heading_px - b.heading_px) > 0.5
+    assert differ > len(frames) // 4
+
+
+def test_route_without_heading_templates(synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+                                         ) -> None:
+    """A route taught with heading_columns=0 (or read from a version-1 file) repeats with its
+    keyframes: the same answers as heading_template="keyframe" on a route with templates."""
+    from gisthoming.config import Config
+
+    frames = synthetic_runs[0].frames
+    plain = teach(frames, Config().replace(**{"teach.heading_columns": 0}))
+    assert all(p.heading_keyframes is None for p in plain.paths)
+    full = teach(frames)
+    assert all(
+        p.heading_keyframes is not None and p.heading_keyframes.shape == (p.n_segments, 1600)
+        for p in full.paths
+    )
+    repeat = synthetic_runs[1].frames[::4]
+    a = _run(plain, repeat)
+    b = _run(full, repeat, repeat=RepeatConfig(heading_template="keyframe"))
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.heading_px == pytest.approx(rb.heading_px, abs=1e-6)
+        assert [p.segment for p in ra.paths] == [p.segment for p in rb.paths]
 
 
 def test_to_dict(on_repeat: list[RepeatResult]) -> None:
@@ -289,6 +337,12 @@ def test_weighted_median_ignores_edge_paths() -> None:
     assert _fuse([1.0, 2.0, 9.0], [0.0, 0.0, 0.0], [False] * 3, "weighted_median") == 2.0
 
 
+def test_offset_rules_refuse_combined() -> None:
+    """``combined`` needs the curves (heading.combine_searches), not the offsets."""
+    with pytest.raises(ValueError, match="combined"):
+        _fuse([1.0, 2.0], [1.0, 1.0], [False, False], "combined")
+
+
 def test_centre_rule() -> None:
     assert _fuse([1.0, 2.0, 3.0], [9.0, 0.0, 9.0], [False, True, False], "centre") == 2.0
     assert _fuse([1.0, 2.0, 3.0, 4.0, 5.0], [1.0] * 5, [False] * 5, "centre") == 3.0
@@ -316,17 +370,29 @@ def corridor_on_ref(corridor_route: Route, shared_dir: Callable[..., Path]
     return _run(corridor_route, _corridor(shared_dir, "ref"))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known limitation: repeating the taught corridor frames themselves localizes some "
-    "paths one segment BACK at a few frames (e.g. frames 53-54 and 60), where the camera "
-    "turned sharply between consecutive reference frames",
-)
 def test_corridor_ref_on_ref_is_monotonic(
     corridor_route: Route, corridor_on_ref: list[RepeatResult]
 ) -> None:
+    """With the combined curves placing the localization windows, no path steps back."""
     for p in range(corridor_route.n_paths):
         segs = _segments(corridor_on_ref, p)
+        assert (np.diff(segs) >= 0).all(), f"path {p}: {segs.tolist()}"
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limitation of fusing the paths' peaks (weighted mean): repeating the taught "
+    "corridor frames themselves localizes some paths one segment BACK at a few frames (e.g. "
+    "frames 53-54 and 60), where the camera turned sharply between consecutive reference frames",
+)
+def test_corridor_ref_on_ref_is_monotonic_with_weighted_mean(
+    corridor_route: Route, shared_dir: Callable[..., Path]
+) -> None:
+    results = _run(
+        corridor_route, _corridor(shared_dir, "ref"), repeat=RepeatConfig(fusion="weighted_mean")
+    )
+    for p in range(corridor_route.n_paths):
+        segs = _segments(results, p)
         assert (np.diff(segs) >= 0).all(), f"path {p}: {segs.tolist()}"
 
 

@@ -25,11 +25,18 @@ def unit_rows(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def make_route(
-    storage: str = "float32", segments: tuple[int, ...] = SEGMENTS, seed: int = 0
+    storage: str = "float32",
+    segments: tuple[int, ...] = SEGMENTS,
+    seed: int = 0,
+    heading_columns: int | None = None,
 ) -> Route:
-    config = Config().replace(**{"teach.storage": storage})
+    changes: dict[str, Any] = {"teach.storage": storage}
+    if heading_columns is not None:
+        changes["teach.heading_columns"] = heading_columns
+    config = Config().replace(**changes)
     rng = np.random.default_rng(seed)
     d, k = config.gist.size, config.teach.n_components
+    dh = config.teach.heading_size(config.gist)
     paths = []
     for offset, s in zip(config.teach.path_offsets, segments, strict=True):
         components = np.stack([np.linalg.qr(rng.normal(size=(d, k)))[0].T for _ in range(s)])
@@ -47,6 +54,7 @@ def make_route(
                 frame_counts=counts,
                 start_frames=np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64),
                 contrast=rng.uniform(0.1, 0.5, size=s).astype(np.float32),
+                heading_keyframes=unit_rows(rng, (s, dh)) if dh else None,
             )
         )
     n = 40
@@ -116,7 +124,11 @@ def saved(tmp_path: Path) -> tuple[Route, Path]:
 def assert_paths_close(a: Route, b: Route, atol: float) -> None:
     for pa, pb in zip(a.paths, b.paths, strict=True):
         assert pb.offset_px == pa.offset_px
-        for name in ("keyframes", "means", "components", "eigenvalues", "contrast"):
+        assert (pa.heading_keyframes is None) == (pb.heading_keyframes is None)
+        names = ["keyframes", "means", "components", "eigenvalues", "contrast"]
+        if pa.heading_keyframes is not None:
+            names.append("heading_keyframes")
+        for name in names:
             got = getattr(pb, name)
             assert got.dtype == np.float32 and got.shape == getattr(pa, name).shape
             np.testing.assert_allclose(got, getattr(pa, name), rtol=0, atol=atol, err_msg=name)
@@ -148,7 +160,7 @@ def test_q8_round_trip(tmp_path: Path) -> None:
     rf.save_route(route, tmp_path / "r.route")
     loaded = rf.load_route(tmp_path / "r.route")
     for pa, pb in zip(route.paths, loaded.paths, strict=True):
-        for name in ("keyframes", "means"):
+        for name in ("keyframes", "means", "heading_keyframes"):
             a, b = getattr(pa, name), getattr(pb, name)
             assert b.dtype == np.float32 and b.shape == a.shape
             cos = (a * b).sum(axis=1) / np.linalg.norm(a, axis=1) / np.linalg.norm(b, axis=1)
@@ -166,7 +178,7 @@ def test_q8_error_is_at_most_half_a_step(tmp_path: Path) -> None:
     rf.save_route(route, tmp_path / "r.route")
     loaded = rf.load_route(tmp_path / "r.route")
     for pa, pb in zip(route.paths, loaded.paths, strict=True):
-        for name in ("keyframes", "means"):
+        for name in ("keyframes", "means", "heading_keyframes"):
             a, b = getattr(pa, name), getattr(pb, name)
             step = (a.max(axis=1) - a.min(axis=1)) / 255
             assert np.all(np.abs(a - b).max(axis=1) <= step * 0.501 + 1e-7), name
@@ -203,7 +215,7 @@ def test_file_is_readable_without_gisthoming(saved: tuple[Route, Path]) -> None:
         assert zf.namelist()[0] == "gisthoming-route.json"
         assert all(i.compress_type == zipfile.ZIP_DEFLATED for i in zf.infolist())
         header = json.loads(zf.read("gisthoming-route.json"))
-        assert header["format"] == "gisthoming-route" and header["format_version"] == 1
+        assert header["format"] == "gisthoming-route" and header["format_version"] == 2
         assert header["header_sha256"] == canonical_sha(header)
         assert header["created"].endswith("Z")
         assert [p["n_segments"] for p in header["paths"]] == list(SEGMENTS)
@@ -213,6 +225,9 @@ def test_file_is_readable_without_gisthoming(saved: tuple[Route, Path]) -> None:
             assert hashlib.sha256(a.tobytes()).hexdigest() == entry["sha256"]
         kf = np.load(io.BytesIO(zf.read("path1/keyframes.npy")))
         np.testing.assert_array_equal(kf, route.paths[1].keyframes)
+        hk = np.load(io.BytesIO(zf.read("path2/heading_keyframes.npy")))
+        np.testing.assert_array_equal(hk, route.paths[2].heading_keyframes)
+        assert hk.shape == (6, 20 * 20 * 4)
         assert np.load(io.BytesIO(zf.read("path0/start_frames.npy"))).dtype == np.int32
 
 
@@ -222,6 +237,9 @@ def test_q8_file_layout(tmp_path: Path) -> None:
     assert arrays["path0/keyframes"]["dtype"] == "uint8"
     assert arrays["path0/keyframes"]["encoding"] == "q8"
     assert arrays["path2/keyframes_q8_params"]["shape"] == [6, 2]
+    assert arrays["path2/heading_keyframes"]["dtype"] == "uint8"
+    assert arrays["path2/heading_keyframes"]["shape"] == [6, 1600]
+    assert arrays["path2/heading_keyframes_q8_params"]["shape"] == [6, 2]
     assert arrays["path1/components"]["dtype"] == "int8"
     assert arrays["path1/components_q8_scale"]["shape"] == [7, 2]
     assert arrays["path1/components_q8_scale"]["encoding"] == "raw"
@@ -336,12 +354,44 @@ def test_header_edit_without_checksum(saved: tuple[Route, Path]) -> None:
         rf.read_header(bad)
 
 
+def test_without_heading_templates(tmp_path: Path) -> None:
+    """teach.heading_columns = 0: no heading arrays in the file, None after loading."""
+    route = make_route("float16", heading_columns=0)
+    assert all(p.heading_keyframes is None for p in route.paths)
+    rf.save_route(route, tmp_path / "r.route")
+    assert not any("heading" in n for n in rf.read_header(tmp_path / "r.route")["arrays"])
+    loaded = rf.load_route(tmp_path / "r.route")
+    assert loaded.config.teach.heading_columns == 0
+    assert_paths_close(route, loaded, atol=1e-3)
+
+
+def test_reads_format_version_1(tmp_path: Path) -> None:
+    """A version-1 file (before heading templates, no teach.heading_columns in its
+    configuration) loads as a route without heading templates."""
+    route = make_route("float32", heading_columns=0)
+    src, old = tmp_path / "new.route", tmp_path / "v1.route"
+    rf.save_route(route, src)
+
+    def to_v1(h: dict[str, Any]) -> None:
+        h["format_version"] = 1
+        del h["config"]["teach"]["heading_columns"]
+
+    edit_header(src, old, to_v1)
+    loaded = rf.load_route(old)
+    assert loaded.config.teach.heading_columns == 0
+    assert_paths_close(route, loaded, atol=0.0)
+    # A version-2 file that lacks the heading arrays its configuration promises is corrupt.
+    bad = tmp_path / "bad.route"
+    edit_header(src, bad, lambda h: h["config"]["teach"].update(heading_columns=20))
+    assert_load_fails(bad, "array list does not match")
+
+
 def test_newer_format_version(saved: tuple[Route, Path]) -> None:
     _, path = saved
-    bad = path.with_name("v2.route")
-    edit_header(path, bad, lambda h: h.update(format_version=2))
+    bad = path.with_name("v3.route")
+    edit_header(path, bad, lambda h: h.update(format_version=3))
     err = assert_load_fails(bad, "newer")
-    assert "format version 2; this one reads 1" in str(err) and "upgrade" in str(err)
+    assert "format version 3; this one reads 2" in str(err) and "upgrade" in str(err)
     with pytest.raises(RouteFileError, match="newer"):
         rf.read_header(bad)
 

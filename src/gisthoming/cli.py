@@ -155,6 +155,8 @@ def cmd_repeat(args: argparse.Namespace) -> int:
     cfg = route.config
     overrides = {
         "repeat.fusion": args.fusion,
+        "repeat.heading_similarity": args.heading_similarity,
+        "repeat.heading_template": args.heading_template,
         "repeat.localize_at": args.localize_at,
         "repeat.refine_heading": False if args.no_refine else None,
         "control.gain": args.gain,
@@ -258,6 +260,13 @@ def cmd_info(args: argparse.Namespace) -> int:
         f"window {t.window[0]}x{t.window[1]}\n"
         f"  gist            {g.n_filters} filters {tuple(g.orientations)}, grid "
         f"{g.grid[0]}x{g.grid[1]}, {g.size} floats, mode {g.mode}\n"
+        f"  heading         "
+        + (
+            f"templates of {t.heading_columns} columns, {t.heading_size(g)} floats"
+            if t.heading_columns
+            else "keyframes (no heading templates)"
+        )
+        + "\n"
         f"  segmentation    threshold {t.threshold_rad} rad, k = {t.n_components} components\n"
         f"  motion          {'recorded' if route.motion.known else 'not recorded'}"
     )
@@ -351,7 +360,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--jsonl", help="write one JSON object per frame to FILE ('-' = stdout)")
     r.add_argument("--curves", action="store_true", help="include similarity curves in --jsonl")
     r.add_argument("--json-summary", action="store_true", help="print the summary as JSON")
-    r.add_argument("--fusion", choices=("weighted_mean", "weighted_median", "centre"))
+    r.add_argument("--fusion", choices=("combined", "weighted_mean", "weighted_median", "centre"),
+                   help="how the paths' searches give the heading (combined; thesis: "
+                   "weighted_mean)")
+    r.add_argument("--heading-similarity", choices=("normalized", "cosine"),
+                   help="similarity of the heading search (normalized; thesis: cosine)")
+    r.add_argument("--heading-template", choices=("fine", "keyframe"),
+                   help="what the heading search compares (fine: the route's heading "
+                   "templates; thesis: keyframe)")
     r.add_argument("--localize-at", choices=("aligned", "fused", "path"),
                    help="window position for localization (path = thesis Algorithm 2)")
     r.add_argument("--no-refine", action="store_true",
@@ -383,7 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="gisthoming-demo", help="output folder (gisthoming-demo)")
     d.add_argument("--thesis", action="store_true",
                    help="repeat with the thesis's Algorithm 2 (localize at each path's own "
-                   "offset, heading from the previous segment)")
+                   "offset, heading from the previous segment) and the thesis's heading "
+                   "(keyframes, cosine, weighted mean)")
     d.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
 

@@ -1,4 +1,7 @@
-"""The one configuration object, with the thesis's defaults (Table 4.1).
+"""The one configuration object: the thesis's defaults (Table 4.1) and the improvements.
+
+Where an improvement is the default (each documented with its option), the thesis's behaviour
+stays selectable.
 
 Every number the algorithms use lives here. The sections are:
 
@@ -27,7 +30,9 @@ from typing import Any, Literal
 
 from gisthoming.errors import ConfigError
 
-FusionRule = Literal["weighted_mean", "weighted_median", "centre"]
+FusionRule = Literal["combined", "weighted_mean", "weighted_median", "centre"]
+HeadingSimilarity = Literal["normalized", "cosine"]
+HeadingTemplate = Literal["fine", "keyframe"]
 FinishRule = Literal["all", "majority", "any"]
 StorageDtype = Literal["float32", "float16", "q8"]
 GistMode = Literal["fast", "exact"]
@@ -128,6 +133,19 @@ class TeachConfig:
     A new segment starts when the angle between the current descriptor and the segment's
     keyframe exceeds ``threshold_rad``. ``n_components`` is k, the number of principal
     components kept per eigensegment.
+
+    ``heading_columns`` (improvement; 0 = the thesis, nothing extra): each segment also stores
+    a *heading template*, the gist of its keyframe's window on a grid of ``heading_columns``
+    columns (same filters and rows as ``GistConfig.grid``), for the repeat-time heading search
+    (``RepeatConfig.heading_template="fine"``). The 6 columns of the localization descriptor
+    average the view over 50-pixel-wide cells; finer columns keep the horizontal structure
+    (trunks, posts, gaps in the skyline) that fixes the heading. Default 20: 15-pixel cells in
+    the 300-pixel window (3.75 gist samples at the default stride of 4), 1600 values per
+    keyframe. A window width that the columns divide keeps the cells equally wide, which the
+    search uses for a faster path. Between 12 and 30 columns the heading error rates measured
+    on the Stromovka pairs (full and cropped views) differ by no more than a few pairs; the
+    cost grows with the columns. The templates are stored like the keyframes, which more than
+    doubles the route size (about 6 KB -> 14 KB per segment in float16).
     """
 
     window: tuple[int, int] = (300, 200)
@@ -135,6 +153,11 @@ class TeachConfig:
     threshold_rad: float = 0.1
     n_components: int = 2
     storage: StorageDtype = "float16"
+    heading_columns: int = 20
+
+    def heading_size(self, gist: GistConfig) -> int:
+        """Length of one heading template (0 when ``heading_columns`` is 0)."""
+        return gist.n_filters * self.heading_columns * gist.grid[1]
 
     @property
     def n_paths(self) -> int:
@@ -166,6 +189,11 @@ class TeachConfig:
             raise ConfigError(
                 f"teach.storage must be float32, float16 or q8, got {self.storage!r}"
             )
+        if self.heading_columns != 0 and not 2 <= self.heading_columns <= w:
+            raise ConfigError(
+                f"teach.heading_columns must be 0 (none) or in [2, window width {w}], "
+                f"got {self.heading_columns}"
+            )
 
 
 @dataclass(frozen=True)
@@ -175,19 +203,52 @@ class RepeatConfig:
     Localization compares the segments ``[i - window_behind, i + window_ahead]`` around each
     path's current segment i (thesis: [i-1, i+4]). ``max_shift_px`` limits the heading search
     to that many working-image pixels either side of the taught window position (``None``:
-    as far as the image allows). ``fusion`` combines the paths' headings: ``weighted_mean`` is
-    the thesis's rule (weights = max - min similarity of each search), ``weighted_median`` the
-    weighted median, ``centre`` the middle path alone. A route is finished when the paths
+    as far as the image allows).
+
+    Heading (the thesis: ``heading_template="keyframe"``, ``heading_similarity="cosine"``,
+    ``fusion="weighted_mean"``; the defaults are the improvements, which cut the error rate on
+    the Stromovka autumn/winter pairs from 46.5 % to 10.9 %, README "Evaluating heading"):
+
+    ``heading_template`` is what each path's window search compares with the current image:
+    ``"fine"`` the segment's heading template (``TeachConfig.heading_columns`` columns) when the
+    route has them, else the keyframe; ``"keyframe"`` the localization keyframe (thesis).
+
+    ``heading_similarity="cosine"`` is the thesis's cosine similarity of the raw descriptors.
+    Gist energies are all positive, so it is dominated by each filter's overall energy, which a
+    change of season or light (snow on the ground and the branches, bare trees) changes
+    everywhere: the curve is shallow and its peak often wrong. ``"normalized"`` first divides
+    each cell's vector of filter energies by its L2 norm (keeping the distribution over
+    orientations and scales, dropping the local contrast, as HOG block normalisation does),
+    then subtracts from each (filter, row) profile its mean across the window's columns, and
+    takes the cosine of what remains: the correlation of the horizontal structure, in [-1, 1].
+
+    ``fusion`` combines the paths. ``"combined"`` combines their similarity curves, not their
+    peaks: on the common axis of offsets, offset d scores ``sum_p s_p(d) / sqrt(n(d) * P)``
+    over the n(d) of the P paths whose search reaches d (the mean where all do, scaled down by
+    sqrt(n / P) where fewer windows vouch for d, as the z-score of an average of n noisy
+    curves is), and the heading is its peak (see :func:`gisthoming.heading.combine_searches`).
+    The side windows reach further towards their own side than the centre one, so the combined
+    curve covers the union of the paths' ranges (+-225 working px with the defaults instead of
+    the centre window's +-150), and a single path's wrong peak wins only where the other
+    paths' curves do not contradict it. ``weighted_mean`` is the thesis's rule (weights = max - min
+    similarity of each search), ``weighted_median`` the weighted median, ``centre`` the middle
+    path alone.
+
+    A route is finished when the paths
     (``finish_rule``: all, a majority, any) are within ``finish_segments`` of their last
-    segment. ``refine_heading`` re-runs the heading search against the keyframe of the newly
-    localized segment (False: the thesis's Algorithm 2 order, heading from the segment before
-    localization). ``localize_at`` places each path's window for localization at the fused
-    heading (``"fused"``: the rotation common to all paths) or at the path's own best offset
-    for the current keyframe (``"path"``, Algorithm 2). Forward motion pushes the side windows'
+    segment. ``refine_heading`` takes the heading from the segment each path is in after this
+    frame's localization (False: the thesis's Algorithm 2 order, heading from the segment
+    before localization). ``localize_at`` places each path's window for localization at the fused
+    offset of the paths' keyframe searches (``"fused"``: the rotation common to all paths) or
+    at the path's own best offset for the current keyframe (``"path"``, Algorithm 2).
+    Localization compares keyframe descriptors, so its windows are placed by the keyframes'
+    own (cosine) searches, fused by ``fusion`` (with ``"combined"`` their combined curve,
+    whatever the heading settings); the heading reported for steering comes from the heading
+    settings above. Forward motion pushes the side windows'
     own best offsets outwards, towards the view of the keyframe being left, which biases
     Algorithm 2's localization backwards; the fused offset cancels that to first order.
     ``"aligned"`` (default) goes one step further: each candidate segment is compared at its
-    own best alignment, found by its keyframe within ``align_px`` pixels of the fused heading,
+    own best alignment, found by its keyframe within ``align_px`` pixels of the fused offset,
     so a segment further along the route is not judged through a window aligned to the
     segment being left.
     ``recover`` lets a path whose place along the route disagrees with another path's also
@@ -199,7 +260,9 @@ class RepeatConfig:
     window_behind: int = 1
     window_ahead: int = 4
     max_shift_px: int | None = None
-    fusion: FusionRule = "weighted_mean"
+    fusion: FusionRule = "combined"
+    heading_similarity: HeadingSimilarity = "normalized"
+    heading_template: HeadingTemplate = "fine"
     finish_segments: int = 2
     finish_rule: FinishRule = "all"
     refine_heading: bool = True
@@ -213,8 +276,17 @@ class RepeatConfig:
             raise ConfigError("repeat.window_behind and repeat.window_ahead must be >= 0")
         if self.max_shift_px is not None and self.max_shift_px < 0:
             raise ConfigError(f"repeat.max_shift_px must be >= 0, got {self.max_shift_px}")
-        if self.fusion not in ("weighted_mean", "weighted_median", "centre"):
+        if self.fusion not in ("combined", "weighted_mean", "weighted_median", "centre"):
             raise ConfigError(f"repeat.fusion: unknown rule {self.fusion!r}")
+        if self.heading_similarity not in ("normalized", "cosine"):
+            raise ConfigError(
+                "repeat.heading_similarity must be normalized or cosine, got "
+                f"{self.heading_similarity!r}"
+            )
+        if self.heading_template not in ("fine", "keyframe"):
+            raise ConfigError(
+                f"repeat.heading_template must be fine or keyframe, got {self.heading_template!r}"
+            )
         if self.finish_segments < 0:
             raise ConfigError(f"repeat.finish_segments must be >= 0, got {self.finish_segments}")
         if self.finish_rule not in ("all", "majority", "any"):
@@ -258,7 +330,7 @@ class ControlConfig:
 
 @dataclass(frozen=True)
 class Config:
-    """All of gisthoming's parameters; the defaults are the thesis's (Table 4.1)."""
+    """All of gisthoming's parameters: the thesis's (Table 4.1) except for the improvements."""
 
     image: ImageConfig = field(default_factory=ImageConfig)
     gist: GistConfig = field(default_factory=GistConfig)

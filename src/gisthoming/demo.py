@@ -80,7 +80,8 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: b
     """Run the demo, writing into ``out``; return 0 if the repeat finished.
 
     ``thesis=True`` repeats with Algorithm 2 as printed (each path localized at its own best
-    offset, heading from the segment before localization, independent paths) instead of
+    offset, heading from the segment before localization, independent paths) and the thesis's
+    heading (keyframes, cosine similarity, weighted mean of the paths' offsets) instead of
     gisthoming's defaults.
     """
     from tqdm import tqdm
@@ -102,8 +103,9 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: b
     repeat_cfg = route.config.repeat
     if thesis:
         repeat_cfg = dataclasses.replace(
-            repeat_cfg, localize_at="path", refine_heading=False, recover=False
-        )
+            repeat_cfg, localize_at="path", refine_heading=False, recover=False,
+            fusion="weighted_mean", heading_similarity="cosine", heading_template="keyframe",
+        )  # fmt: skip
     repeater = Repeater(route, repeat=repeat_cfg)
     results = []
     with (out / "repeat.jsonl").open("w") as log:

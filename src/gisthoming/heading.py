@@ -4,13 +4,21 @@ The gist window slides across the current working image; at each left edge its d
 compared with the keyframe by cosine similarity. The offset of the best window from the
 window's taught position is the heading error.
 
+Improvements (see :class:`~gisthoming.config.RepeatConfig`): the comparison may use the
+segment's finer heading template instead of the keyframe, a similarity of the normalised
+horizontal structure instead of the raw cosine (``similarity="normalized"``,
+:meth:`~gisthoming.gist.GistMaps.normalized_curves`), and the paths may be fused by combining
+their similarity curves on a common axis of offsets (:func:`combine_searches`).
+
 Convention: offsets are in working-image pixels, positive to the right. A positive offset means
 the taught view now appears further right, so the robot must turn right.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -89,14 +97,55 @@ class HeadingSearch:
 
 
 def search_headings(
-    maps: GistMaps, keyframes: list[FloatArray], windows: list[Window]
+    maps: GistMaps,
+    templates: list[FloatArray],
+    windows: list[Window],
+    *,
+    similarity: Literal["cosine", "normalized"] = "cosine",
+    columns: int | None = None,
+    transformed: bool = False,
 ) -> list[HeadingSearch]:
-    """:func:`search_heading` for several (keyframe, window) pairs of equal window width."""
+    """:func:`search_heading` for several (template, window) pairs of equal window width.
+
+    Parameters
+    ----------
+    maps : GistMaps
+        Of the current working image.
+    templates : list of P ndarrays, shape (D,)
+        What each window is compared with: keyframes (L2-normalised descriptors) or heading
+        templates of ``columns`` grid columns.
+    windows : list of P Window
+    similarity : {"cosine", "normalized"}
+        ``cosine``: the thesis's cosine similarity of the descriptors
+        (:meth:`GistMaps.search_curves`); ``normalized``: the correlation of the normalised
+        horizontal structure (:meth:`GistMaps.normalized_curves`).
+    columns : int, optional
+        Number of grid columns of the templates (default: the maps' grid).
+    transformed : bool
+        For ``normalized``: the templates are already
+        :func:`~gisthoming.gist.normalize_descriptors` of the descriptors.
+
+    Returns
+    -------
+    list of P HeadingSearch
+    """
+    if not templates:
+        return []
     if len({w.width for w in windows}) != 1:
-        return [search_heading(maps, k, w) for k, w in zip(keyframes, windows, strict=True)]
-    curves = maps.search_curves(
-        np.stack(keyframes), [w.search_lefts for w in windows], windows[0].width
-    )
+        return [
+            search_headings(
+                maps, [k], [w], similarity=similarity, columns=columns, transformed=transformed
+            )[0]
+            for k, w in zip(templates, windows, strict=True)
+        ]
+    lefts = [w.search_lefts for w in windows]
+    keys = np.stack(templates)
+    if similarity == "normalized":
+        curves = maps.normalized_curves(
+            keys, lefts, windows[0].width, columns, transformed=transformed
+        )
+    else:
+        curves = maps.search_curves(keys, lefts, windows[0].width, columns)
     return [_best(c, w.offsets) for c, w in zip(curves, windows, strict=True)]
 
 
@@ -119,6 +168,52 @@ def search_heading(maps: GistMaps, keyframe: FloatArray, window: Window) -> Head
     return _best(sim, window.offsets)
 
 
+def combine_searches(searches: Sequence[HeadingSearch]) -> HeadingSearch:
+    """Combine the paths' similarity curves on their common axis of offsets.
+
+    Offset d scores ``sum_p s_p(d) / sqrt(n(d) * P)``, the sum over the n(d) of the P
+    searches whose offsets include d: the mean of the curves where every path reaches d,
+    scaled by ``sqrt(n(d) / P)`` where only some do. For P noisy curves of equal spread this is
+    proportional to the z-score of their average, so an offset that only one window reaches
+    needs a correspondingly clearer match to win. The answer is the peak of the combined
+    curve, refined to sub-pixel as in :func:`search_heading`.
+
+    Parameters
+    ----------
+    searches : sequence of HeadingSearch
+        One per path; offsets in working-image pixels relative to each taught window (the
+        rotation common to all paths), integer and increasing.
+
+    Returns
+    -------
+    HeadingSearch
+        ``offsets`` the union of the searched offsets, ``similarity`` the combined score,
+        ``weight`` its max - min, ``at_edge`` whether the peak is at the end of the union.
+    """
+    nonempty = [s for s in searches if s.offsets.size]
+    if not nonempty:
+        return _best(np.zeros(0, np.float32), np.zeros(0, np.int64))
+    lo = min(int(s.offsets[0]) for s in nonempty)
+    hi = max(int(s.offsets[-1]) for s in nonempty)
+    total = np.zeros(hi - lo + 1, dtype=np.float64)
+    count = np.zeros(hi - lo + 1, dtype=np.float64)
+    for s in nonempty:
+        # Searched offsets are increasing integers: contiguous ranges add as slices.
+        first, last = int(s.offsets[0]) - lo, int(s.offsets[-1]) - lo
+        if last - first + 1 == s.offsets.size:
+            total[first : last + 1] += s.similarity
+            count[first : last + 1] += 1.0
+        else:
+            total[s.offsets - lo] += s.similarity
+            count[s.offsets - lo] += 1.0
+    if count.all():
+        score = total / np.sqrt(count * len(searches))
+        return _best(score.astype(np.float32), np.arange(lo, hi + 1, dtype=np.int64))
+    reached = np.flatnonzero(count > 0)
+    score = total[reached] / np.sqrt(count[reached] * len(searches))
+    return _best(score.astype(np.float32), reached.astype(np.int64) + lo)
+
+
 def _best(sim: FloatArray, offsets: IntArray) -> HeadingSearch:
     """Peak, sub-pixel offset, weight and edge flag of one similarity curve."""
     if sim.size == 0:
@@ -129,7 +224,7 @@ def _best(sim: FloatArray, offsets: IntArray) -> HeadingSearch:
     if weight <= 0.0:  # flat curve (blank frame): no information
         return HeadingSearch(offsets, sim, 0.0, peak, 0.0, False)
     offset = float(offsets[best])
-    if 0 < best < sim.size - 1:
+    if 0 < best < sim.size - 1 and offsets[best + 1] - offsets[best - 1] == 2:
         a, b, c = (float(sim[best - 1]), peak, float(sim[best + 1]))
         den = a - 2.0 * b + c
         if den < 0.0:

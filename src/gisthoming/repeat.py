@@ -11,14 +11,27 @@ Departures from Algorithm 2 as printed: the heading search takes the *arg max of
 route is finished when the paths are within ``finish_segments`` of their last segment (the
 text's rule, thesis 4.3.1), not when the index passes the end.
 
-Improvement (``RepeatConfig.refine_heading``, on by default): when localization moves a path
-to another segment, the heading search is run again against the new segment's keyframe, so
-the heading never lags a segment behind. ``refine_heading=False`` is Algorithm 2's order.
+Improvement (``RepeatConfig.refine_heading``, on by default): the heading comes from the
+segment each path is in after this frame's localization, so it never lags a segment behind.
+``refine_heading=False`` is Algorithm 2's order (the segment before localization).
 
-Confidence: for each path, the weight of its search divided by the weight the same keyframe
-gave on its own taught frame (``PathModel.contrast``), clipped to [0, 1]; fused as the mean over
-paths. 1 means "the match is as decisive as when taught", 0 "no information" (e.g. a black
-frame).
+Improvements to the heading itself (``RepeatConfig.heading_template``, ``heading_similarity``,
+``fusion``; defaults ``"fine"``, ``"normalized"``, ``"combined"``): each path's search compares
+the segment's finer heading template by the correlation of the normalised horizontal structure,
+and the paths' curves are combined on a common axis of offsets
+(:func:`~gisthoming.heading.combine_searches`). The thesis's settings are ``"keyframe"``,
+``"cosine"``, ``"weighted_mean"``. Localization compares keyframe descriptors, so its windows
+are always placed by the keyframes' own (cosine) searches, fused by ``fusion``; the heading
+settings change the heading and nothing else. The frame's order is: keyframe searches,
+localization at their fused offset, then the heading search against the segment each path is
+now in (``refine_heading``) or was in, and the fused heading.
+
+Confidence: for each path, the weight (max - min similarity) of the thesis's search, the cosine
+similarity of the current keyframe over the path's window positions, divided by the weight the
+same keyframe gave on its own taught frame (``PathModel.contrast``), clipped to [0, 1]; fused as
+the mean over paths. 1 means "the match is as decisive as when taught", 0 "no information"
+(e.g. a black frame). It is the same whatever the heading settings (with the thesis's heading
+settings that search is the heading search itself; otherwise it is run beside it).
 """
 
 from __future__ import annotations
@@ -31,8 +44,14 @@ from numpy.typing import NDArray
 
 from gisthoming.config import Config, ControlConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, steer
-from gisthoming.gist import GistExtractor, GistMaps
-from gisthoming.heading import HeadingSearch, Window, path_windows, search_headings
+from gisthoming.gist import GistExtractor, GistMaps, normalize_descriptors
+from gisthoming.heading import (
+    HeadingSearch,
+    Window,
+    combine_searches,
+    path_windows,
+    search_headings,
+)
 from gisthoming.localize import Localization, local_window, localize
 from gisthoming.preprocess import Crop, working_image
 from gisthoming.route import Route
@@ -49,12 +68,15 @@ class PathResult:
     segment : int
         The path's segment after this frame's localization.
     heading_segment : int
-        The segment whose keyframe gave the heading: the newly localized one when
-        ``RepeatConfig.refine_heading`` is on, else the one before localization (Algorithm 2).
+        The segment whose keyframe (or heading template) gave the heading: the newly localized
+        one when ``RepeatConfig.refine_heading`` is on, else the one before localization
+        (Algorithm 2).
     offset_px : float
-        Best horizontal offset in *input-image* pixels (positive: taught view is to the right).
+        The path's own best horizontal offset in *input-image* pixels (positive: taught view is
+        to the right).
     search : HeadingSearch
-        Similarity curve over offsets (working-image pixels), weight, peak.
+        The path's heading search as configured (template and similarity): curve over offsets
+        (working-image pixels), weight, peak.
     localization : Localization
         Reconstruction similarity of the compared segments.
     confidence : float
@@ -73,7 +95,7 @@ class PathResult:
 
     @property
     def weight(self) -> float:
-        """The thesis's fusion weight: max - min similarity of the search."""
+        """The fusion weight of ``weighted_mean``: max - min similarity of the search."""
         return self.search.weight
 
 
@@ -164,8 +186,16 @@ def fuse_headings(
         ``weighted_mean`` is the thesis's rule. ``weighted_median`` ignores paths whose peak is at
         the edge of their search range (unless all are) and takes the weighted median, so one
         path that cannot reach the true offset does not drag the others. ``centre`` uses the
-        middle path alone.
+        middle path alone. (``combined`` needs the curves:
+        :func:`~gisthoming.heading.combine_searches`.)
+
+    Raises
+    ------
+    ValueError
+        For an unknown rule or ``combined``.
     """
+    if rule not in ("weighted_mean", "weighted_median", "centre"):
+        raise ValueError(f"fuse_headings: rule {rule!r} is not one of the offset rules")
     if rule == "centre":
         return float(offsets[len(offsets) // 2])
     w = np.maximum(weights, 0.0)
@@ -213,9 +243,28 @@ class Repeater:
         self.route = route
         t = cfg.teach
         self.extractor = GistExtractor(cfg.image, cfg.gist, t.window[1])
+        rcfg = self.config.repeat
         self.windows: tuple[Window, ...] = path_windows(
-            cfg.image.width, t.window[0], t.path_offsets, self.config.repeat.max_shift_px
+            cfg.image.width, t.window[0], t.path_offsets, rcfg.max_shift_px
         )
+        # What the heading search compares: each path's heading templates (finer grid) or its
+        # keyframes, transformed once here for the normalised similarity.
+        fine = rcfg.heading_template == "fine" and all(
+            p.heading_keyframes is not None for p in route.paths
+        )
+        self._heading_columns = t.heading_columns if fine else cfg.gist.grid[0]
+        templates = [
+            p.heading_keyframes if fine and p.heading_keyframes is not None else p.keyframes
+            for p in route.paths
+        ]
+        if rcfg.heading_similarity == "normalized":
+            f, rows = cfg.gist.n_filters, cfg.gist.grid[1]
+            templates = [
+                normalize_descriptors(k, f, self._heading_columns, rows) for k in templates
+            ]
+        self._templates = templates
+        # With the thesis's heading settings, the heading search is also the confidence search.
+        self._thesis_heading = not fine and rcfg.heading_similarity == "cosine"
         # Paths agree if their taught-frame positions are within the span of a local window.
         span = self.config.repeat.window_behind + self.config.repeat.window_ahead + 1
         per_segment = float(np.median([route.n_frames / p.n_segments for p in route.paths]))
@@ -245,20 +294,20 @@ class Repeater:
         rcfg = self.config.repeat
         paths, windows = self.route.paths, self.windows
         before = list(self.segments)
-        # 1. Heading search of every path against its current keyframe.
-        searches = search_headings(
-            maps, [path.keyframes[i] for path, i in zip(paths, before, strict=True)], list(windows)
-        )
-        fused = self._fuse(searches)
-        # 2. Localization of every path with its window at the fused heading (or, as in
-        #    Algorithm 2, at the path's own best offset).
+        # 1. The thesis's search of every path's current keyframe. Localization compares
+        #    keyframe descriptors, so its windows are placed by these searches, fused.
+        everyone = list(range(len(paths)))
+        keyframe_searches = self._keyframe_search(maps, everyone, before)
+        aligned_at = self._fuse(keyframe_searches)
+        # 2. Localization of every path with its window there (or, as in Algorithm 2, at the
+        #    path's own best offset).
         locs: list[Localization] = []
         if maps.blank:
             locs = [Localization(i, i, np.zeros(1)) for i in before]
         else:
             lefts = []
             for p, w in enumerate(windows):
-                shift = fused if rcfg.localize_at != "path" else searches[p].offset
+                shift = aligned_at if rcfg.localize_at != "path" else keyframe_searches[p].offset
                 lefts.append(
                     int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1]))
                 )
@@ -266,24 +315,26 @@ class Repeater:
             if rcfg.recover:
                 locs = self._recover(locs, maps, lefts)
             self.segments = [loc.segment for loc in locs]
-            # 3. Heading against the keyframe of the segment each path is now in.
-            moved = [p for p in range(len(paths)) if self.segments[p] != before[p]]
-            if rcfg.refine_heading and moved:
-                again = search_headings(
-                    maps,
-                    [paths[p].keyframes[self.segments[p]] for p in moved],
-                    [windows[p] for p in moved],
-                )
-                for p, s in zip(moved, again, strict=True):
-                    searches[p] = s
-        heading_segments = self.segments if rcfg.refine_heading else before
-        fused = self._fuse(searches) if rcfg.refine_heading else fused
+        # 3. The heading, against the segment each path is now in (refine_heading) or was in.
+        heading_segments = list(self.segments) if rcfg.refine_heading else before
+        moved = [p for p in everyone if heading_segments[p] != before[p]]
+        if moved:
+            again = self._keyframe_search(maps, moved, [heading_segments[p] for p in moved])
+            for p, k in zip(moved, again, strict=True):
+                keyframe_searches[p] = k
+        if self._thesis_heading:
+            searches = list(keyframe_searches)
+        else:
+            searches = self._search(maps, everyone, heading_segments)
+        fused = self._fuse(searches)
         heading_px = 0.0 if maps.blank else fused / crop.scale
         heading_rad = heading_angle(heading_px, image_width, self.config.control)
         results = []
-        for path, search, loc, hs in zip(paths, searches, locs, heading_segments, strict=True):
+        for path, search, key_search, loc, hs in zip(
+            paths, searches, keyframe_searches, locs, heading_segments, strict=True
+        ):
             taught = float(path.contrast[hs])
-            conf = 0.0 if taught <= 0 else min(1.0, max(0.0, search.weight / taught))
+            conf = 0.0 if taught <= 0 else min(1.0, max(0.0, key_search.weight / taught))
             results.append(
                 PathResult(
                     segment=loc.segment,
@@ -370,8 +421,32 @@ class Repeater:
             out[p] = best
         return out
 
+    def _search(self, maps: GistMaps, paths: list[int], segments: list[int]) -> list[HeadingSearch]:
+        """The configured heading search of each of ``paths`` against its segment."""
+        rcfg = self.config.repeat
+        return search_headings(
+            maps,
+            [self._templates[p][i] for p, i in zip(paths, segments, strict=True)],
+            [self.windows[p] for p in paths],
+            similarity=rcfg.heading_similarity,
+            columns=self._heading_columns,
+            transformed=True,
+        )
+
+    def _keyframe_search(
+        self, maps: GistMaps, paths: list[int], segments: list[int]
+    ) -> list[HeadingSearch]:
+        """The thesis's search: cosine similarity of each of ``paths``' keyframe ``segments``."""
+        return search_headings(
+            maps,
+            [self.route.paths[p].keyframes[i] for p, i in zip(paths, segments, strict=True)],
+            [self.windows[p] for p in paths],
+        )
+
     def _fuse(self, searches: list[HeadingSearch]) -> float:
         """Fused heading offset in working-image pixels."""
+        if self.config.repeat.fusion == "combined":
+            return combine_searches(searches).offset
         return fuse_headings(
             np.array([s.offset for s in searches]),
             np.array([s.weight for s in searches]),

@@ -63,6 +63,10 @@ class PathModel:
     contrast : ndarray, shape (S,)
         Max - min similarity of the keyframe's heading search on its own taught frame: how
         peaked a perfect match looks, used to scale confidence at repeat time.
+    heading_keyframes : ndarray, shape (S, Dh), or None
+        The heading template of each segment: the descriptor of the keyframe's window on a grid
+        of ``TeachConfig.heading_columns`` columns (L2-normalised, same layout as a
+        descriptor); None when the route was taught without (``heading_columns = 0``).
     """
 
     offset_px: int
@@ -73,6 +77,7 @@ class PathModel:
     frame_counts: NDArray[np.int64]
     start_frames: NDArray[np.int64]
     contrast: FloatArray
+    heading_keyframes: FloatArray | None = None
 
     def __post_init__(self) -> None:
         if self.keyframes.ndim != 2 or self.components.ndim != 3:
@@ -97,6 +102,11 @@ class PathModel:
                 raise RouteError(
                     f"path array {name} has shape {getattr(self, name).shape}, expected {shape}"
                 )
+        h = self.heading_keyframes
+        if h is not None and (h.ndim != 2 or h.shape[0] != s or h.shape[1] < 1):
+            raise RouteError(
+                f"path array heading_keyframes has shape {h.shape}, expected ({s}, Dh)"
+            )
         if (self.frame_counts < 1).any() or (np.diff(self.start_frames) < 1).any():
             raise RouteError("segment frame counts must be >= 1 and start frames increasing")
 
@@ -190,11 +200,20 @@ class Route:
                 f"{self.config.teach.n_paths}"
             )
         d = self.config.gist.size
+        dh = self.config.teach.heading_size(self.config.gist)
         for p in self.paths:
             if p.keyframes.shape[1] != d:
                 raise RouteError(
                     f"descriptor length {p.keyframes.shape[1]} does not match the "
                     f"configuration's {d}"
+                )
+            h = p.heading_keyframes
+            if (h is None) != (dh == 0) or (h is not None and h.shape[1] != dh):
+                have = "none" if h is None else f"length {h.shape[1]}"
+                raise RouteError(
+                    f"heading templates ({have}) do not match the configuration's "
+                    f"teach.heading_columns = {self.config.teach.heading_columns} "
+                    f"(length {dh})"
                 )
 
     @property

@@ -1,12 +1,13 @@
 """Reading and writing route files (``.route``): a ZIP of one JSON header and NumPy arrays.
 
-File format, version 1
+File format, version 2
 ----------------------
 A route file is a ZIP archive (members compressed with DEFLATE) that any ZIP tool can open.
 Its **first** member is ``gisthoming-route.json``, a UTF-8 JSON object with the keys:
 
 ``format``             the string ``"gisthoming-route"``.
-``format_version``     the integer ``1``.
+``format_version``     the integer ``2`` (version 1 files, written before heading templates,
+                       are read as routes with ``teach.heading_columns = 0``).
 ``gisthoming_version`` the version of gisthoming that wrote the file (or ``"unknown"``).
 ``created``            ISO-8601 UTC time of writing, e.g. ``"2024-05-01T12:00:00Z"``.
 ``config``             the full configuration (``Config.to_dict()``; tuples are JSON lists).
@@ -38,15 +39,20 @@ name                            shape      stored dtype
 ``path{p}/frame_counts``        (S,)       int32
 ``path{p}/start_frames``        (S,)       int32
 ``path{p}/contrast``            (S,)       float32
+``path{p}/heading_keyframes``   (S, Dh)    storage dtype (``uint8`` for q8); only when
+                                           ``config.teach.heading_columns`` > 0
 ``motion/timestamps``           (N,)       float64 (NaN where unknown)
 ``motion/forward_speed``        (N,)       float32 (NaN where unknown)
 ``motion/turn_rate``            (N,)       float32 (NaN where unknown)
 ==============================  =========  ===============================================
 
-``encoding`` is ``"raw"`` (the values themselves) except for the three descriptor arrays under
+``Dh = n_filters * heading_columns * grid rows`` (1600 with the defaults).
+
+``encoding`` is ``"raw"`` (the values themselves) except for the descriptor arrays under
 ``q8`` storage, which are ``"q8"``, with extra raw float32 arrays:
 
-* ``path{p}/keyframes_q8_params``, ``path{p}/means_q8_params``, shape (S, 2): per row
+* ``path{p}/keyframes_q8_params``, ``path{p}/means_q8_params`` (and
+  ``path{p}/heading_keyframes_q8_params``), shape (S, 2): per row
   ``[lo, scale]``; the value is ``lo + scale * code`` (code the uint8, 0..255).
 * ``path{p}/components_q8_scale``, shape (S, k): the value is ``scale * code`` (code the int8,
   -127..127); all-zero rows have scale 0 and stay exactly zero.
@@ -81,7 +87,7 @@ from gisthoming.errors import ConfigError, RouteError, RouteFileError
 from gisthoming.route import PathModel, Route, TaughtMotion
 
 FORMAT_NAME = "gisthoming-route"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 HEADER_MEMBER = "gisthoming-route.json"
 
 _VECTORS = ("keyframes", "means", "components")
@@ -113,10 +119,15 @@ _READ_ERRORS = (
 )
 
 
-def _layout(storage: str, n_paths: int) -> dict[str, tuple[str, str]]:
+def _vectors(heading: bool) -> tuple[str, ...]:
+    """The descriptor arrays of each path (with or without heading templates)."""
+    return (*_VECTORS, "heading_keyframes") if heading else _VECTORS
+
+
+def _layout(storage: str, n_paths: int, heading: bool) -> dict[str, tuple[str, str]]:
     """Name -> (stored dtype, encoding) of every array of a file, in member order."""
     per_path: dict[str, tuple[str, str]] = {}
-    for name in _VECTORS:
+    for name in _vectors(heading):
         if storage != "q8":
             per_path[name] = (storage, "raw")
         elif name == "components":
@@ -164,12 +175,13 @@ def _q8_signed(x: NDArray[Any]) -> tuple[NDArray[np.int8], NDArray[np.float32]]:
 def _encode(route: Route) -> dict[str, tuple[NDArray[Any], str]]:
     """Encode the arrays to store: name -> (array in its stored little-endian dtype, encoding)."""
     storage = route.config.teach.storage
+    heading = route.config.teach.heading_columns > 0
     out: dict[str, NDArray[Any]] = {}
     for p, path in enumerate(route.paths):
-        for name in (*_VECTORS, "eigenvalues", "contrast"):
+        for name in (*_vectors(heading), "eigenvalues", "contrast"):
             if not np.isfinite(getattr(path, name)).all():
                 raise RouteFileError(f"cannot save route: non-finite values in path{p}/{name}")
-        for name in _VECTORS:
+        for name in _vectors(heading):
             a = getattr(path, name)
             if storage != "q8":
                 out[f"path{p}/{name}"] = a
@@ -182,7 +194,7 @@ def _encode(route: Route) -> dict[str, tuple[NDArray[Any], str]]:
             for n in ("eigenvalues", "frame_counts", "start_frames", "contrast")
         }
     out |= {f"motion/{n}": getattr(route.motion, n) for n in _MOTION}
-    layout = _layout(storage, route.n_paths)
+    layout = _layout(storage, route.n_paths, heading)
     stored: dict[str, tuple[NDArray[Any], str]] = {}
     for name, (dtype, encoding) in layout.items():
         a = np.asarray(out[name])
@@ -334,9 +346,11 @@ def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
             f"written by a newer gisthoming (format version {version}; this one "
             f"reads {FORMAT_VERSION}): upgrade gisthoming",
         )
-    if type(version) is not int or version != FORMAT_VERSION:
+    if type(version) is not int or not 1 <= version <= FORMAT_VERSION:
         raise _fail(
-            path, f"unsupported format version {version!r} (this gisthoming reads {FORMAT_VERSION})"
+            path,
+            f"unsupported format version {version!r} (this gisthoming reads 1 to "
+            f"{FORMAT_VERSION})",
         )
     for key, kind in _HEADER_KEYS.items():
         if not isinstance(header.get(key), kind) or isinstance(header.get(key), bool):
@@ -344,7 +358,11 @@ def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
     if header["header_sha256"] != _canonical_sha256(header):
         raise _fail(path, "corrupt: checksum mismatch in header")
     try:
-        config = Config.from_dict(header["config"])
+        data = header["config"]
+        if version == 1 and isinstance(data.get("teach"), dict):
+            # Version 1 predates heading templates: such a route has none.
+            data = {**data, "teach": {"heading_columns": 0, **data["teach"]}}
+        config = Config.from_dict(data)
     except (ConfigError, TypeError, ValueError, AttributeError) as exc:
         raise _fail(path, f"invalid configuration in header ({exc})") from exc
     size, paths = header["input_size"], header["paths"]
@@ -384,9 +402,12 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
             raise _damaged(p, exc) from exc
 
 
-def _arrays(zf: zipfile.ZipFile, header: dict[str, Any], path: Path) -> dict[str, NDArray[Any]]:
+def _arrays(
+    zf: zipfile.ZipFile, header: dict[str, Any], config: Config, path: Path
+) -> dict[str, NDArray[Any]]:
     """Read every array member, checking it against the header's dtype, shape and sha256."""
-    layout = _layout(header["storage"], len(header["paths"]))
+    heading = config.teach.heading_columns > 0
+    layout = _layout(header["storage"], len(header["paths"]), heading)
     entries: dict[str, Any] = header["arrays"]
     if set(entries) != set(layout):
         extra = sorted(set(entries) ^ set(layout))
@@ -421,7 +442,8 @@ def _brief(entry: Any) -> str:
 def _decode(arrays: dict[str, NDArray[Any]], base: str, name: str, storage: str) -> Any:
     """Descriptor array ``base/name`` as float32, undoing the q8 quantisation.
 
-    Returns an array of shape (S, D) for keyframes and means, (S, k, D) for components.
+    Returns an array of shape (S, D) for keyframes and means, (S, Dh) for heading templates,
+    (S, k, D) for components.
     """
     a = arrays[f"{base}/{name}"].astype(np.float32)
     if storage != "q8":
@@ -445,7 +467,8 @@ def _route(
         paths = []
         for p, info in enumerate(header["paths"]):
             base, storage = f"path{p}", header["storage"]
-            fields = {n: _decode(arrays, base, n, storage) for n in _VECTORS}
+            vectors = _vectors(config.teach.heading_columns > 0)
+            fields = {n: _decode(arrays, base, n, storage) for n in vectors}
             fields |= {
                 n: arrays[f"{base}/{n}"].astype(np.float32) for n in ("eigenvalues", "contrast")
             }
@@ -495,7 +518,7 @@ def load_route(path: str | os.PathLike[str]) -> Route:
     with _open(p) as zf:
         try:
             header, config = _header(zf, p)
-            return _route(header, config, _arrays(zf, header, p), p)
+            return _route(header, config, _arrays(zf, header, config, p), p)
         except RouteFileError:
             raise
         except _READ_ERRORS as exc:

@@ -16,6 +16,10 @@ Departures from Algorithm 1 as printed, implementing what the text describes:
 * the last segment is closed (its eigensegment computed) when teaching ends.
 
 Blank (constant) frames carry no information and are skipped; their count is recorded.
+
+Besides the keyframe, each new segment stores its heading template (improvement,
+``TeachConfig.heading_columns``, default 20; 0 = none, the thesis): the descriptor of the
+keyframe's window on a grid of that many columns, for the repeat-time heading search.
 """
 
 from __future__ import annotations
@@ -53,7 +57,9 @@ class _PathBuilder:
     window: Window
     threshold: float
     k: int
+    heading_columns: int = 0
     keyframes: list[FloatArray] = field(default_factory=list)
+    heading: list[FloatArray] = field(default_factory=list)
     means: list[FloatArray] = field(default_factory=list)
     components: list[FloatArray] = field(default_factory=list)
     eigenvalues: list[FloatArray] = field(default_factory=list)
@@ -70,6 +76,10 @@ class _PathBuilder:
         if self.keyframes:
             self._close()
         self.keyframes.append(d)
+        if self.heading_columns:
+            self.heading.append(
+                maps.descriptor(self.window.left, self.window.width, self.heading_columns)
+            )
         self.starts.append(frame)
         sim = maps.similarity_curve(d, self.window.search_lefts, self.window.width)
         self.contrast.append(float(sim.max() - sim.min()) if sim.size else 0.0)
@@ -96,6 +106,9 @@ class _PathBuilder:
             frame_counts=np.asarray(self.counts, dtype=np.int64),
             start_frames=np.asarray(self.starts, dtype=np.int64),
             contrast=np.asarray(self.contrast, dtype=np.float32),
+            heading_keyframes=(
+                np.stack(self.heading).astype(np.float32) if self.heading_columns else None
+            ),
         )
 
 
@@ -130,7 +143,8 @@ class Teacher:
         self.extractor = GistExtractor(self.config.image, self.config.gist, t.window[1])
         self.windows = path_windows(self.config.image.width, t.window[0], t.path_offsets, None)
         self._paths = [
-            _PathBuilder(w, t.threshold_rad, t.n_components) for w in self.windows
+            _PathBuilder(w, t.threshold_rad, t.n_components, t.heading_columns)
+            for w in self.windows
         ]
         self._n = 0
         self._blank = 0

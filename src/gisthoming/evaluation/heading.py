@@ -17,16 +17,25 @@ Methods (one pass over the pairs):
 ``gisthoming``
     A one-frame route taught from the reference image with the default
     :class:`~gisthoming.config.Config`; ``Repeater(route).step(query).heading_px`` (defaults:
-    fusion ``weighted_mean``, ``localize_at="aligned"``, ``refine_heading=True``,
-    ``recover=True``).
+    ``heading_template="fine"``, ``heading_similarity="normalized"``, fusion ``combined``,
+    ``localize_at="aligned"``, ``refine_heading=True``, ``recover=True``).
 ``gisthoming-path0``, ``gisthoming-path1``, ``gisthoming-path2``
     The same step's per-path ``offset_px`` (paths in ``teach.path_offsets`` order: left,
     centre, right window).
 ``gisthoming-thesis``
-    Fusion ``weighted_mean`` with the thesis's Algorithm 2 settings: ``localize_at="path"``,
+    The thesis: heading from the keyframes (``heading_template="keyframe"``) by cosine
+    similarity, fusion ``weighted_mean``, and Algorithm 2's ``localize_at="path"``,
     ``refine_heading=False``, ``recover=False``.
-``gisthoming-median``
-    The defaults with fusion ``weighted_median``.
+``gisthoming-cosine``
+    The defaults with the thesis's heading (``heading_template="keyframe"``,
+    ``heading_similarity="cosine"``, fusion ``weighted_mean``): gisthoming before the heading
+    improvements.
+``gisthoming-keyframe``
+    The defaults with ``heading_template="keyframe"``: the normalised similarity and combined
+    curves on the 6-column keyframes (what a route taught with ``heading_columns=0`` gets).
+``gisthoming-mean``, ``gisthoming-median``
+    The defaults with fusion ``weighted_mean`` / ``weighted_median`` of the paths' peaks
+    instead of the combined curve.
 ``orb-histogram``, ``ncc-thumbnail``
     See :mod:`~gisthoming.evaluation.heading_baselines`.
 
@@ -281,6 +290,9 @@ def method_names(n_paths: int) -> list[str]:
         DEFAULT_METHOD,
         *(f"gisthoming-path{p}" for p in range(n_paths)),
         "gisthoming-thesis",
+        "gisthoming-cosine",
+        "gisthoming-keyframe",
+        "gisthoming-mean",
         "gisthoming-median",
         "orb-histogram",
         "ncc-thumbnail",
@@ -348,11 +360,19 @@ def evaluate_heading(
         tol = float(tolerance_px)
 
     cfg = Config()
-    thesis = dataclasses.replace(
-        cfg.repeat, fusion="weighted_mean", localize_at="path", refine_heading=False,
-        recover=False,
+    cosine = dataclasses.replace(
+        cfg.repeat, heading_template="keyframe", heading_similarity="cosine",
+        fusion="weighted_mean",
     )  # fmt: skip
-    median = dataclasses.replace(cfg.repeat, fusion="weighted_median")
+    variants = {
+        "gisthoming-thesis": dataclasses.replace(
+            cosine, localize_at="path", refine_heading=False, recover=False
+        ),
+        "gisthoming-cosine": cosine,
+        "gisthoming-keyframe": dataclasses.replace(cfg.repeat, heading_template="keyframe"),
+        "gisthoming-mean": dataclasses.replace(cfg.repeat, fusion="weighted_mean"),
+        "gisthoming-median": dataclasses.replace(cfg.repeat, fusion="weighted_median"),
+    }
     n_paths = len(cfg.teach.path_offsets)
     names = method_names(n_paths)
     est: dict[str, list[float]] = {name: [] for name in names}
@@ -385,7 +405,7 @@ def evaluate_heading(
         est[DEFAULT_METHOD].append(res.heading_px)
         for p, path in enumerate(res.paths):
             est[f"gisthoming-path{p}"].append(path.offset_px)
-        for name, rcfg in (("gisthoming-thesis", thesis), ("gisthoming-median", median)):
+        for name, rcfg in variants.items():
             r = Repeater(route, repeat=rcfg).step_maps(maps, crop, image_width=width)
             est[name].append(r.heading_px)
         t1 = time.perf_counter()
@@ -413,13 +433,21 @@ def evaluate_heading(
         "gisthoming": {
             "route": "one-frame route taught from the reference image, default Config",
             DEFAULT_METHOD: "Repeater(route).step(query).heading_px, default repeat config "
-            f"(fusion={cfg.repeat.fusion}, localize_at={cfg.repeat.localize_at}, "
-            f"refine_heading={cfg.repeat.refine_heading}, recover={cfg.repeat.recover})",
+            f"(heading_template={cfg.repeat.heading_template}, "
+            f"heading_similarity={cfg.repeat.heading_similarity}, fusion={cfg.repeat.fusion}, "
+            f"localize_at={cfg.repeat.localize_at}, "
+            f"refine_heading={cfg.repeat.refine_heading}, recover={cfg.repeat.recover}; "
+            f"teach.heading_columns={cfg.teach.heading_columns})",
             "gisthoming-pathN": "the same step's paths[N].offset_px; path offsets "
             f"{list(cfg.teach.path_offsets)} working px",
-            "gisthoming-thesis": "fusion=weighted_mean, localize_at=path, refine_heading=False, "
-            "recover=False",
-            "gisthoming-median": "default repeat config with fusion=weighted_median",
+            **{
+                name: ", ".join(
+                    f"{k}={getattr(rcfg, k)}"
+                    for k in dataclasses.asdict(rcfg)
+                    if getattr(rcfg, k) != getattr(cfg.repeat, k)
+                )
+                for name, rcfg in variants.items()
+            },
         },
         "orb-histogram": hb.ORB_SETTINGS,
         "ncc-thumbnail": hb.NCC_SETTINGS,

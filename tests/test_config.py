@@ -219,3 +219,17 @@ def test_frozen() -> None:
     c = Config()
     with pytest.raises(AttributeError):
         c.teach.threshold_rad = 0.3  # type: ignore[misc]
+
+
+def test_thesis_switches_every_improvement_off() -> None:
+    from gisthoming.config import THESIS_SETTINGS
+
+    cfg = Config()
+    thesis = cfg.thesis()
+    for key, value in THESIS_SETTINGS.items():
+        section, name = key.split(".")
+        assert getattr(getattr(thesis, section), name) == value
+        assert getattr(getattr(cfg, section), name) != value  # the default is the improvement
+    assert thesis.teach.threshold_rad == cfg.teach.threshold_rad  # Table 4.1 is shared
+    with pytest.raises(ConfigError, match=r"control\.feedforward"):
+        Config.from_dict({"control": {"feedforward": "sometimes"}})

@@ -393,6 +393,15 @@ class Config:
             kwargs[name] = _section_from_dict(sections[name], name, values)
         return cls(**kwargs).validate()
 
+    def thesis(self) -> Config:
+        """Return a copy with every gisthoming improvement off: the thesis's method.
+
+        Algorithm 2's localization order (``localize_at="path"``, ``refine_heading=False``,
+        ``recover=False``), the heading from the keyframes by cosine similarity fused by the
+        weighted mean, no heading templates, no rotation prior and the pure P controller.
+        """
+        return self.replace(**THESIS_SETTINGS)
+
     def replace(self, **changes: Any) -> Config:
         """Return a copy with dotted keys changed.
 
@@ -405,6 +414,20 @@ class Config:
                 raise ConfigError(f"unknown configuration key {key!r}")
             data[section][name] = value
         return Config.from_dict(data)
+
+
+THESIS_SETTINGS: dict[str, Any] = {
+    "teach.heading_columns": 0,
+    "repeat.localize_at": "path",
+    "repeat.refine_heading": False,
+    "repeat.recover": False,
+    "repeat.rotation_prior": False,
+    "repeat.fusion": "weighted_mean",
+    "repeat.heading_template": "keyframe",
+    "repeat.heading_similarity": "cosine",
+    "control.feedforward": False,
+}
+"""The settings :meth:`Config.thesis` changes (every improvement's switch)."""
 
 
 def _section_from_dict(kind: type[Any], section: str, values: dict[str, Any]) -> Any:

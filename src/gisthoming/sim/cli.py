@@ -138,9 +138,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     config = base.replace(**changes) if changes else base
     repeat = None
     if args.thesis:
-        repeat = dataclasses.replace(config.repeat, localize_at="path", refine_heading=False,
-                                     recover=False)
-        config = config.replace(**{"control.feedforward": False})
+        config = config.thesis()
     if args.world is not None:
         from gisthoming.sim.engine import user_scene
 

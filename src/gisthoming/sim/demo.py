@@ -10,7 +10,7 @@ per-trial results as JSON.
 
 from __future__ import annotations
 
-import dataclasses
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -49,9 +49,7 @@ def run_sim_demo(out: Path, *, scenario: str = DEFAULT_SCENARIO, quiet: bool = F
     config = Config()
     repeat = None
     if thesis:
-        repeat = dataclasses.replace(config.repeat, localize_at="path", refine_heading=False,
-                                     recover=False)
-        config = config.replace(**{"control.feedforward": False})
+        config = config.thesis()
     video = out / "dashboard.mp4"
     recorders: list[DashboardRecorder] = []
 
@@ -81,8 +79,9 @@ def run_sim_demo(out: Path, *, scenario: str = DEFAULT_SCENARIO, quiet: bool = F
     plot = plot_top_down(
         out / "top_down.png", footprints=footprints, taught=report.teach.trajectory,
         trials=report.trials, goal_tolerance_m=tc.criteria.goal_tolerance_m,
-        title=f"{scenario}: taught (black) and repeated from {trial.start.x:.2f}, "
-        f"{trial.start.y:.2f} m ({trial.score.reason})",
+        title=f"{scenario}: taught (black), repeated from ({trial.start.x:.2f}, "
+        f"{trial.start.y:.2f}) m, yaw {math.degrees(trial.start.yaw):+.1f} deg: "
+        f"{trial.score.reason}",
     )
     picture = out / "dashboard.png"
     snapshot = recorders[0].snapshot

@@ -104,6 +104,8 @@ def test_same_seed_same_trials(world: tuple[Path, Path], capsys: pytest.CaptureF
         (["--world", "W", "--route", "R", "--output", "no/such/dir/r.json"], "does not exist"),
         (["--world", "W", "--route", "R", "--noise", "-1"], "actuation_noise"),
         (["--world", "W", "--route", "R", "--hfov", "0"], "hfov"),
+        (["--world", "W", "--route", "R", "--repeat-lighting", "morning"], "built-in scenarios"),
+        (["outdoor", "--repeat-lighting", "midnight"], "unknown lighting 'midnight'"),
     ],
 )
 def test_bad_input_is_one_line(world: tuple[Path, Path], extra: list[str], message: str,

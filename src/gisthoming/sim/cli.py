@@ -45,6 +45,11 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--trials", type=int, default=5, help="repeat trials (default 5)")
     s.add_argument("--seed", type=int, default=0, help="seed of worlds, noise, offsets (0)")
     s.add_argument("--length", type=float, metavar="M", help="use only the first M metres")
+    s.add_argument("--teach-lighting", metavar="NAME",
+                   help="lighting of the teach run (outdoor: afternoon; indoor: indoor)")
+    s.add_argument("--repeat-lighting", metavar="NAME",
+                   help="lighting of the repeats (outdoor: morning; also afternoon, "
+                   "afternoon_shadowmap; indoor: indoor, indoor_dim)")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
     s.add_argument("--output", metavar="FILE.json", help="write settings, per-trial results")
     s.add_argument("--plot", metavar="FILE.png", help="top-down plot of taught and repeated paths")
@@ -139,6 +144,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     repeat = None
     if args.thesis:
         config = config.thesis()
+    if args.world is not None and (args.teach_lighting or args.repeat_lighting):
+        raise GisthomingError("--teach-lighting and --repeat-lighting apply to built-in "
+                              "scenarios; a --world file sets its own lights")
     if args.world is not None:
         from gisthoming.sim.engine import user_scene
 
@@ -146,8 +154,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         scene = dataclasses.replace(scene, waypoints=truncate(scene.waypoints, args.length))
         teach_scene, repeat_scene = scene, scene
     else:
-        teach_scene, repeat_scene = builtin_scenes(args.scenario, seed=args.seed,
-                                                   length_m=args.length)
+        teach_scene, repeat_scene = builtin_scenes(
+            args.scenario, seed=args.seed, length_m=args.length,
+            teach_lighting=args.teach_lighting, repeat_lighting=args.repeat_lighting,
+        )
     recorders: list[DashboardRecorder] = []
 
     def watch(route: Any) -> DashboardRecorder:

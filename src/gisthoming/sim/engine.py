@@ -294,15 +294,16 @@ class Simulator:
         """Outlines in the x-y plane of the geoms between ``min_top_m`` and ``max_height_m``.
 
         For top-down plots: boxes as rotated rectangles, everything else as circles of the
-        geom's horizontal extent. Planes, flat floor pieces (top below ``min_top_m``: paths,
-        rugs) and the robot are left out.
+        geom's horizontal extent (upright). Planes, flat floor pieces (top below ``min_top_m``:
+        paths, rugs), visual-only geoms (no collision) and the robot are left out.
         """
         mj, m, d = self.mujoco, self.model, self.data
         robot = m.body(ROBOT_BODY).id
         out: list[Footprint] = []
         for g in range(m.ngeom):
             kind = m.geom_type[g]
-            if m.geom_bodyid[g] == robot or kind == mj.mjtGeom.mjGEOM_PLANE:
+            visual_only = not (m.geom_contype[g] or m.geom_conaffinity[g])  # e.g. painted shadows
+            if m.geom_bodyid[g] == robot or kind == mj.mjtGeom.mjGEOM_PLANE or visual_only:
                 continue
             size = m.geom_size[g]
             centre = d.geom_xpos[g]
@@ -317,8 +318,9 @@ class Simulator:
                 out.append(Footprint("polygon", xy, 0.0, tuple(m.geom_rgba[g][:3])))
             else:
                 radius = float(size[0])
-                reach = float(m.geom_rbound[g])
-                if centre[2] - reach > max_height_m or centre[2] + reach < min_top_m:
+                half_z = {mj.mjtGeom.mjGEOM_ELLIPSOID: size[2], mj.mjtGeom.mjGEOM_CYLINDER: size[1],
+                          mj.mjtGeom.mjGEOM_CAPSULE: size[0] + size[1]}.get(kind, size[0])
+                if centre[2] - half_z > max_height_m or centre[2] + half_z < min_top_m:
                     continue
                 out.append(Footprint("circle", centre[None, :2].copy(), radius,
                                      tuple(m.geom_rgba[g][:3])))

@@ -33,15 +33,19 @@ from gisthoming.sim.scoring import Polyline, Summary, summarize
 ProgressFactory = Callable[[int | None, str], Any]
 
 
-def builtin_scenes(name: str, *, seed: int = 0, length_m: float | None = None
+def builtin_scenes(name: str, *, seed: int = 0, length_m: float | None = None,
+                   teach_lighting: str | None = None, repeat_lighting: str | None = None
                    ) -> tuple[SceneSource, SceneSource]:
     """The teach and repeat scenes of a built-in scenario (see :mod:`gisthoming.sim.worlds`).
 
-    ``length_m`` cuts the route to its first ``length_m`` metres.
+    ``length_m`` cuts the route to its first ``length_m`` metres; the lightings default to the
+    scenario's (``outdoor``: afternoon, then morning).
     """
     from gisthoming.sim.worlds import build_world, lightings
 
     teach_light, repeat_light = lightings(name)
+    teach_light = teach_lighting or teach_light
+    repeat_light = repeat_lighting or repeat_light
     scenes = []
     for light in (teach_light, repeat_light):
         w = build_world(name, seed=seed, lighting=light)

@@ -141,7 +141,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     base = _config_from_args(argparse.Namespace(config=args.config))
     config = base.replace(**changes) if changes else base
-    repeat = None
     if args.thesis:
         config = config.thesis()
     if args.world is not None and (args.teach_lighting or args.repeat_lighting):
@@ -166,7 +165,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     try:
         report = run_experiment(teach_scene, repeat_scene, trials=args.trials, seed=args.seed,
-                                config=config, trial=tc, repeat=repeat,
+                                config=config, trial=tc,
                                 progress=_progress(args.quiet),
                                 watch=watch if args.video else None)
     except BaseException:

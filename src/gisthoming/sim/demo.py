@@ -47,7 +47,6 @@ def run_sim_demo(out: Path, *, scenario: str = DEFAULT_SCENARIO, quiet: bool = F
     teach_scene, repeat_scene = builtin_scenes(scenario, seed=seed)
     tc = TrialConfig()
     config = Config()
-    repeat = None
     if thesis:
         config = config.thesis()
     video = out / "dashboard.mp4"
@@ -65,7 +64,7 @@ def run_sim_demo(out: Path, *, scenario: str = DEFAULT_SCENARIO, quiet: bool = F
 
     try:
         report = run_experiment(teach_scene, repeat_scene, trials=1, seed=seed, config=config,
-                                trial=tc, repeat=repeat, progress=progress, watch=watch)
+                                trial=tc, progress=progress, watch=watch)
     except BaseException:
         for r in recorders:
             r.discard()

@@ -160,6 +160,16 @@ class Trial:
     timing: Timing
 
 
+def _look(sim: Simulator, pose: Pose, timing: Timing) -> tuple[NDArray[np.uint8], bool]:
+    """Place the robot, check it for contact and render its camera (render time counted)."""
+    sim.set_pose(pose)
+    hit = sim.collides()
+    t0 = time.perf_counter()
+    image = sim.render()
+    timing.render_s += time.perf_counter() - t0
+    return image, hit
+
+
 def sim_config(config: Config, trial: TrialConfig) -> Config:
     """``config`` with the control's field of view set to the simulated camera's."""
     return config.replace(**{"control.hfov_deg": trial.camera.hfov_deg})
@@ -201,15 +211,12 @@ def teach_run(
     t_start = time.perf_counter()
     for k in range(longest):
         pose = drive.pose
-        sim.set_pose(pose)
-        collisions += sim.collides()
-        t0 = time.perf_counter()
-        image = sim.render()
+        image, hit = _look(sim, pose, timing)
+        collisions += hit
         t1 = time.perf_counter()
         command = follower.command(pose)
         teacher.add(image, timestamp=k * dt, forward_speed=command.linear,
                     turn_rate=command.angular)
-        timing.render_s += t1 - t0
         timing.gisthoming_s += time.perf_counter() - t1
         poses.append(pose.as_array())
         if progress is not None:
@@ -267,13 +274,10 @@ def repeat_trial(
     t_start = time.perf_counter()
     for _ in range(limit):
         pose = drive.pose
-        sim.set_pose(pose)
-        collisions += sim.collides()
-        t0 = time.perf_counter()
-        image = sim.render()
+        image, hit = _look(sim, pose, timing)
+        collisions += hit
         t1 = time.perf_counter()
         result = repeater.step(image)
-        timing.render_s += t1 - t0
         timing.gisthoming_s += time.perf_counter() - t1
         poses.append(pose.as_array())
         segments.append(result.segment)

@@ -103,6 +103,7 @@ def test_same_seed_same_trials(world: tuple[Path, Path], capsys: pytest.CaptureF
         (["--world", "W", "--route", "missing.csv"], "cannot read route missing.csv"),
         (["--world", "W", "--route", "R", "--output", "no/such/dir/r.json"], "does not exist"),
         (["--world", "W", "--route", "R", "--noise", "-1"], "actuation_noise"),
+        (["--world", "W", "--route", "R", "--video", "no/such/dir/v.mp4"], "does not exist"),
         (["--world", "W", "--route", "R", "--hfov", "0"], "hfov"),
         (["--world", "W", "--route", "R", "--repeat-lighting", "morning"], "built-in scenarios"),
         (["outdoor", "--repeat-lighting", "midnight"], "unknown lighting 'midnight'"),

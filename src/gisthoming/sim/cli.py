@@ -125,6 +125,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.trials < 1:
         raise GisthomingError(f"--trials must be >= 1, got {args.trials}")
     outputs = [Path(p) for p in (args.output, args.plot, args.save_route) if p]
+    if args.video and Path(args.video).suffix.lower() in (".mp4", ".avi"):
+        outputs.append(Path(args.video))
     for path in outputs:
         _check_output(path)
     if args.plot:

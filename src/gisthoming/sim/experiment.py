@@ -175,7 +175,8 @@ def run_experiment(
     tc = trial or TrialConfig()
     cfg = config or Config()
     with Simulator(teach_scene, tc.camera) as sim:
-        bar = progress(None, "teach") if progress else None
+        expected = int(Polyline(teach_scene.waypoints).length * tc.camera.rate_hz / tc.teach_speed)
+        bar = progress(expected, "teach") if progress else None
         try:
             taught = teach_run(sim, cfg, tc, seed=seed, progress=bar)
         finally:
@@ -186,7 +187,8 @@ def run_experiment(
     repeat_timing = Timing()
     with Simulator(repeat_scene, tc.camera) as sim:
         for k in range(trials):
-            bar = progress(None, f"repeat {k + 1}/{trials}") if progress else None
+            bar = (progress(len(taught.trajectory), f"repeat {k + 1}/{trials}")
+                   if progress else None)
             try:
                 t = repeat_trial(sim, taught, tc, index=k, seed=seed, repeat=repeat,
                                  on_frame=on_frame if k == 0 else None, progress=bar)

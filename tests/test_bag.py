@@ -7,6 +7,7 @@ timestamps and speeds. The whole module skips when ``rosbags`` is not installed.
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -326,6 +327,35 @@ def test_cli_teach_from_a_bag(teach_bag: Path, tmp_path: Path,
     route = load_route(out)
     assert route.n_frames == 71 and route.motion.known
     assert route.motion.timestamps[0] == pytest.approx((T0 - 5_000_000) * 1e-9)
+
+
+def test_cli_repeat_moves_the_belief_by_the_recorded_speed(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Replaying a recording, the progress belief moves as the recording drove (its speeds and
+    stamps); a folder of images records no speed, so the belief is off there."""
+    run = synthetic_runs[0]
+    # The synthetic frames are 0.05 m apart, straight: 0.5 m/s at 10 Hz.
+    twists = [Msg("/cmd_vel", "geometry_msgs/msg/Twist", T0 + i * DT - DT // 2,
+                  {"v": 0.05 / (DT * 1e-9), "w": 0.0}) for i in range(len(run.frames))]
+    bag = write_bag(tmp_path / "drive.bag", "ros1",
+                    sorted(image_msgs(run.frames) + twists, key=lambda m: m.t_ns))
+    route = tmp_path / "bag.route"
+    assert cli.main(["teach", f"bag:{bag}", "-o", str(route), "-q"]) == 0
+    capsys.readouterr()
+    assert cli.main(["repeat", str(route), f"bag:{bag}", "--json-summary", "-q"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["motion_prior"].startswith("on")
+    assert summary["finished"]
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, image in enumerate(synthetic_runs[0].frames):
+        cv2.imwrite(str(folder / f"{i:03d}.png"), image)
+    assert cli.main(["repeat", str(route), str(folder), "--json-summary", "-q"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["motion_prior"] == "off: the source records no speed"
+    assert summary["finished"]
 
 
 # --- errors ----------------------------------------------------------------------------------

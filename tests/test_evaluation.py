@@ -310,6 +310,13 @@ def test_corridor_tracking_beats_keyframe_global(
     m = summary["methods"]
     assert summary["dataset"]["n_reference"] == 111 and summary["dataset"]["n_query"] == 111
     assert m["gisthoming"]["recall_at_1_tracking"] > m["keyframe"]["recall_at_1_global"]
+    # Global with the distance driven: the belief starts spread over the whole route, so the
+    # views must find the place (dead reckoning alone, knowing no start, is at chance); then
+    # the distance keeps it. Measured 0.865 against 0.342 single-frame and 0.045 blind.
+    cs, dr = m["gisthoming-constant-speed"], m["dead-reckoning"]
+    assert cs["recall_at_1_global"] > m["gisthoming"]["recall_at_1_global"] + 0.3
+    assert dr["recall_at_1_global"] < 0.1 and dr["recall_at_1_tracking"] == 1.0
+    assert cs["recall_at_1_tracking"] >= 0.98
     with capsys.disabled():
         print()
         for name, s in m.items():

@@ -290,9 +290,9 @@ def test_only_the_newest_queued_frame_is_processed(
     assert repeater is not None
     step = repeater.step
 
-    def slow_step(image: np.ndarray) -> Any:
+    def slow_step(image: np.ndarray, **kwargs: Any) -> Any:
         time.sleep(0.1)  # a slow computer: frames queue while one is processed
-        return step(image)
+        return step(image, **kwargs)
 
     monkeypatch.setattr(repeater, "step", slow_step)
     msgs = [h.image_msg(image) for image in synthetic_runs[0].frames[:10]]
@@ -529,9 +529,15 @@ def test_node_drives_the_simulated_robot_home(harness: Callable[..., Harness],
         base = DiffDrive(start, tc.drive, np.random.default_rng(7))
         dt = 1.0 / tc.camera.rate_hz
         poses, finished = [], False
+        # Real time: frames are stamped by the clock, and the node's progress belief moves by
+        # the commanded speed times the time between stamps, so the world must move by dt
+        # between frames that are dt apart.
+        due = time.monotonic()
         for _ in range(3 * len(taught.trajectory)):
             sim.set_pose(base.pose)
             poses.append(base.pose.as_array())
+            time.sleep(max(0.0, due - time.monotonic()))
+            due = max(due, time.monotonic()) + dt
             t = time.monotonic()
             status = h.send(sim.render())
             _, linear, angular = h.twist_after(t)

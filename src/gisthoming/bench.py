@@ -52,13 +52,21 @@ def _frames(n: int) -> tuple[list[NDArray[np.uint8]], list[NDArray[np.uint8]]]:
 
 def _teach_and_repeat(
     config: Config, taught: Sequence[NDArray[np.uint8]], again: Sequence[NDArray[np.uint8]],
-    repeat_frames: int,
+    repeat_frames: int, *, motion_step_m: float | None = None,
 ) -> dict[str, Any]:
+    """Teach and repeat the frames, timing every step.
+
+    ``motion_step_m``: record the motion (that many metres per frame at 10 Hz) and tell the
+    Repeater the same distance per frame (its progress belief).
+    """
     teacher = Teacher(config)
     teach_ms = [0.0] * len(taught)
     for k, frame in enumerate(taught):
         t0 = time.perf_counter()
-        teacher.add(frame)
+        if motion_step_m is None:
+            teacher.add(frame)
+        else:
+            teacher.add(frame, timestamp=0.1 * k, forward_speed=motion_step_m / 0.1)
         teach_ms[k] = (time.perf_counter() - t0) * 1e3
     route = teacher.finish()
     repeater = Repeater(route)
@@ -66,11 +74,12 @@ def _teach_and_repeat(
     repeater.step(frames[0])  # warm-up
     repeater.reset()
     repeat_ms = []
-    for frame in frames:
+    for k, frame in enumerate(frames):
         t0 = time.perf_counter()
-        repeater.step(frame)
+        repeater.step(frame, travelled=None if motion_step_m is None or k == 0 else motion_step_m)
         repeat_ms.append((time.perf_counter() - t0) * 1e3)
-    return {"route": route, "teach_ms": teach_ms[1:], "repeat_ms": repeat_ms}
+    return {"route": route, "teach_ms": teach_ms[1:], "repeat_ms": repeat_ms,
+            "uses_motion": repeater.uses_motion}
 
 
 def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any]:
@@ -86,6 +95,11 @@ def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any
     taught, again = _frames(frames)
     cfg = Config()
     fast = _teach_and_repeat(cfg, taught, again, len(again))
+    # The same with recorded motion: the progress belief (repeat.motion_prior) on.
+    moving = _teach_and_repeat(cfg, taught, again, len(again),
+                               motion_step_m=5.0 / max(1, len(taught) - 1))
+    if not moving["uses_motion"]:
+        raise RuntimeError("the benchmark route with recorded motion did not use it")
     ref_cfg = dataclasses.replace(cfg, gist=GistConfig(mode="exact"))
     ref = _teach_and_repeat(ref_cfg, taught[:: max(1, len(taught) // reference_frames)],
                             again, reference_frames)
@@ -126,6 +140,7 @@ def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any
         "reference_frames": len(ref["repeat_ms"]),
         "repeat_ms_median": round(repeat_med, 3),
         "repeat_ms_p90": round(float(np.percentile(fast["repeat_ms"], 90)), 3),
+        "repeat_motion_ms_median": round(statistics.median(moving["repeat_ms"]), 3),
         "reference_repeat_ms_median": round(ref_med, 3),
         "speedup": round(ref_med / repeat_med, 2),
         "teach_ms_median": round(teach_med, 3),
@@ -158,6 +173,8 @@ def format_report(r: dict[str, Any]) -> str:
         f"    reference    median {r['reference_repeat_ms_median']:8.2f} ms  "
         f"(one full-size inverse FFT per filter, {r['reference_frames']} frames)",
         f"    speedup      {r['speedup']:.1f}x",
+        f"    with motion  median {r['repeat_motion_ms_median']:8.2f} ms  "
+        "(route with recorded motion: the progress belief)",
         f"    stages       working image {s['working_image_ms']:.2f} ms, gist maps "
         f"{s['gist_maps_ms']:.2f} ms, search+localize+control "
         f"{s['search_localize_control_ms']:.2f} ms",

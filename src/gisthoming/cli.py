@@ -14,10 +14,13 @@ import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from gisthoming.config import Config
 from gisthoming.errors import GisthomingError
+
+if TYPE_CHECKING:
+    from gisthoming.sources import Frame
 
 EXIT_USAGE = 2
 
@@ -143,6 +146,15 @@ def _jsonl(target: str | None) -> Iterator[IO[str] | None]:
         tmp.unlink(missing_ok=True)
 
 
+def _recorded_distance(previous: Frame | None, frame: Frame) -> float:
+    """Metres the recording drove from ``previous`` to ``frame`` (0 if unknown)."""
+    if previous is None or previous.forward_speed is None:
+        return 0.0
+    if previous.timestamp is None or frame.timestamp is None:
+        return 0.0
+    return abs(previous.forward_speed) * max(0.0, frame.timestamp - previous.timestamp)
+
+
 def cmd_repeat(args: argparse.Namespace) -> int:
     """Follow a route on a frame source, printing per-frame results."""
     import dataclasses
@@ -166,7 +178,12 @@ def cmd_repeat(args: argparse.Namespace) -> int:
     changes = {k: v for k, v in overrides.items() if v is not None}
     if changes:
         cfg = cfg.replace(**changes)
-    repeater = Repeater(route, repeat=cfg.repeat, control=cfg.control)
+    # Recorded frames moved as the recording robot drove, not as this Repeater commands: the
+    # progress belief (repeat.motion_prior) moves by the recorded speed when the source has
+    # one, and is off otherwise.
+    repeater: Repeater | None = None
+    motion = "off: the route recorded no motion"
+    previous: Frame | None = None
     last = None
     first_finished = None
     frames = 0
@@ -176,7 +193,22 @@ def cmd_repeat(args: argparse.Namespace) -> int:
         _progress(source.length, "repeat", args.quiet or args.jsonl == "-") as bar,
     ):
         for frame in source:
-            result = repeater.step(frame.image)
+            if repeater is None:
+                recorded = frame.forward_speed is not None and frame.timestamp is not None
+                rcfg = cfg.repeat if recorded else dataclasses.replace(
+                    cfg.repeat, motion_prior=False)
+                repeater = Repeater(route, repeat=rcfg, control=cfg.control)
+                if repeater.uses_motion:
+                    motion = "on: the distance the recording drove (speed x time)"
+                elif cfg.repeat.motion_prior and not recorded:
+                    motion = "off: the source records no speed"
+                elif not cfg.repeat.motion_prior:
+                    motion = "off: repeat.motion_prior is false"
+            travelled = None
+            if repeater.uses_motion:
+                travelled = _recorded_distance(previous, frame)
+            result = repeater.step(frame.image, stamp=frame.timestamp, travelled=travelled)
+            previous = frame
             frames += 1
             if result.finished and first_finished is None:
                 first_finished = result.frame
@@ -199,6 +231,7 @@ def cmd_repeat(args: argparse.Namespace) -> int:
         "progress": round(last.progress, 4),
         "finished": last.finished,
         "finished_at_frame": first_finished,
+        "motion_prior": motion,
     }
     out = sys.stderr if args.jsonl == "-" else sys.stdout
     if args.json_summary:
@@ -213,7 +246,6 @@ def cmd_repeat(args: argparse.Namespace) -> int:
             f"segments {where}, {state}",
             file=out,
         )
-    _ = dataclasses  # keep import local for speed of the CLI start
     return 0
 
 

@@ -255,6 +255,20 @@ class RepeatConfig:
     its motion (timestamps and turn rates), each candidate's alignment is centred at the fused
     heading minus the rotation the route was taught with between the current segment and the
     candidate. Routes without recorded motion align around the fused heading alone.
+    ``motion_prior`` (default on; False = the thesis's hard choice in the local window): with a
+    route that recorded its motion (speeds and timestamps), the paths share a belief over the
+    taught frames (:class:`gisthoming.progress.ProgressFilter`) that each frame moves by the
+    distance driven since the last one (the speed the Repeater commanded times the time between
+    frames, or a distance the caller measured) with a relative uncertainty ``motion_noise``,
+    and weighs by how well each candidate segment reconstructs each path's view (the angle to
+    each reconstruction, against a spread of ``teach.threshold_rad`` or, when no candidate
+    explains the view that well, the best candidate's angle; the paths' log-likelihoods
+    averaged).
+    The candidates are the local window and every segment where the belief holds mass; each
+    path's segment is the one holding the belief's median. Near-ties between the views of
+    neighbouring segments (a change of light) are then decided by the distance driven instead
+    of by whichever segment the path was in. Routes without recorded motion localize as
+    before, path by path in the local window.
     ``recover`` lets a path whose place along the route disagrees with another path's also
     score the segments around that other place, and move there if they explain its view
     better (see :meth:`gisthoming.repeat.Repeater._recover`); False = the thesis's
@@ -274,6 +288,8 @@ class RepeatConfig:
     localize_at: Literal["aligned", "fused", "path"] = "aligned"
     align_px: int = 16
     rotation_prior: bool = True
+    motion_prior: bool = True
+    motion_noise: float = 0.1
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -302,6 +318,15 @@ class RepeatConfig:
             )
         if self.align_px < 0:
             raise ConfigError(f"repeat.align_px must be >= 0, got {self.align_px}")
+        if not isinstance(self.motion_prior, bool):
+            raise ConfigError(
+                f"repeat.motion_prior must be true or false, got {self.motion_prior}"
+            )
+        if not (isinstance(self.motion_noise, (int, float)) and math.isfinite(self.motion_noise)
+                and 0 <= self.motion_noise <= 1):
+            raise ConfigError(
+                f"repeat.motion_noise must be in [0, 1], got {self.motion_noise}"
+            )
         if not isinstance(self.rotation_prior, bool):
             raise ConfigError(
                 f"repeat.rotation_prior must be true or false, got {self.rotation_prior}"
@@ -422,6 +447,7 @@ THESIS_SETTINGS: dict[str, Any] = {
     "repeat.refine_heading": False,
     "repeat.recover": False,
     "repeat.rotation_prior": False,
+    "repeat.motion_prior": False,
     "repeat.fusion": "weighted_mean",
     "repeat.heading_template": "keyframe",
     "repeat.heading_similarity": "cosine",

@@ -26,6 +26,14 @@ settings change the heading and nothing else. The frame's order is: keyframe sea
 localization at their fused offset, then the heading search against the segment each path is
 now in (``refine_heading``) or was in, and the fused heading.
 
+Improvement (``RepeatConfig.motion_prior``, on by default): for a route that recorded its
+motion, localization goes through one belief over the taught frames shared by the paths
+(:class:`~gisthoming.progress.ProgressFilter`), moved each frame by the distance driven (the
+speed last commanded times the time since the previous stamp, or a distance the caller
+measured) and weighed by how well the candidate segments reconstruct each path's view;
+every path answers with the segment that holds the belief's median. ``motion_prior=False`` and
+routes without recorded motion use the local window as above (Algorithm 2, with recovery).
+
 Confidence: for each path, the weight (max - min similarity) of the thesis's search, the cosine
 similarity of the current keyframe over the path's window positions, divided by the weight the
 same keyframe gave on its own taught frame (``PathModel.contrast``), clipped to [0, 1]; fused as
@@ -45,6 +53,7 @@ from numpy.typing import NDArray
 
 from gisthoming.config import Config, ControlConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, steer
+from gisthoming.eigensegment import reconstruction_similarity
 from gisthoming.gist import GistExtractor, GistMaps, normalize_descriptors
 from gisthoming.heading import (
     HeadingSearch,
@@ -55,6 +64,7 @@ from gisthoming.heading import (
 )
 from gisthoming.localize import Localization, local_window, localize
 from gisthoming.preprocess import Crop, working_image
+from gisthoming.progress import ProgressFilter, taught_distance
 from gisthoming.route import Route
 
 FloatArray = NDArray[np.float32]
@@ -321,16 +331,87 @@ class Repeater:
         self._curvature = [segment_curvature(route, p) for p in range(route.n_paths)]
         px_per_rad = cfg.image.width / math.radians(self.config.control.hfov_deg)
         self._yaw_px = [segment_yaw(route, p) * px_per_rad for p in range(route.n_paths)]
+        # The shared belief over the taught frames (repeat.motion_prior), for routes that
+        # recorded how far they went.
+        self._progress: ProgressFilter | None = None
+        self._frame_period = 0.0
+        distance = taught_distance(route.motion.timestamps, route.motion.forward_speed)
+        if rcfg.motion_prior and distance is not None and distance.size == route.n_frames:
+            self._progress = ProgressFilter(distance, rcfg.motion_noise)
+            self._frame_period = float(np.median(np.diff(route.motion.timestamps)))
         self.reset(start_segment)
 
-    def reset(self, segment: int = 0) -> None:
-        """Start again from ``segment`` on every path."""
+    def reset(self, segment: int = 0, *, anywhere: bool = False) -> None:
+        """Start again from ``segment`` on every path.
+
+        ``anywhere`` (with the progress belief only, see :attr:`uses_motion`): the robot may be
+        anywhere along the route; the belief starts even over the whole route, and the first
+        frames find the place among all segments.
+        """
         self.segments = [min(max(0, segment), p.n_segments - 1) for p in self.route.paths]
         self.finished = False
         self.frame = 0
+        self._last_speed = 0.0
+        self._last_stamp: float | None = None
+        if self._progress is not None:
+            # Evenly over the centre path's local window around the start segment.
+            path = self.route.paths[len(self.route.paths) // 2]
+            rcfg = self.config.repeat
+            lo, hi = local_window(path, self.segments[len(self.segments) // 2],
+                                  rcfg.window_behind, rcfg.window_ahead)
+            ends = np.append(path.start_frames, self.route.n_frames)
+            self._progress.reset((0, self.route.n_frames) if anywhere
+                                 else (int(ends[lo]), int(ends[hi])))
 
-    def step(self, image: NDArray[np.generic]) -> RepeatResult:
+    def sent(self, linear: float) -> None:
+        """Tell the Repeater the forward speed (m/s) actually sent after the last step.
+
+        Call it when the caller sent something else than ``result.command`` (stopped a robot
+        it judged lost, a watchdog stopped it): the progress belief then moves by what the
+        robot was told to do.
+        """
+        self._last_speed = float(linear)
+
+    def take_state(self, other: Repeater) -> None:
+        """Continue where ``other``, a Repeater of the same route, is.
+
+        Copies the segments, finished flag, frame count, last speed and stamp, and the
+        progress belief where both keep one (e.g. when the settings change mid-run).
+        """
+        if other.route is not self.route:
+            raise ValueError("take_state needs a Repeater of the same route")
+        self.segments, self.finished, self.frame = list(other.segments), other.finished, other.frame
+        self._last_speed, self._last_stamp = other._last_speed, other._last_stamp
+        if self._progress is not None and other._progress is not None:
+            self._progress.belief[:] = other._progress.belief
+
+    @property
+    def uses_motion(self) -> bool:
+        """Whether localization uses the distance driven.
+
+        True with ``repeat.motion_prior`` and a route that recorded its motion.
+        """
+        return self._progress is not None
+
+    def step(
+        self,
+        image: NDArray[np.generic],
+        *,
+        stamp: float | None = None,
+        travelled: float | None = None,
+    ) -> RepeatResult:
         """Process one frame (shape (H, W) or (H, W, 3)).
+
+        Parameters
+        ----------
+        image : ndarray
+        stamp : float, optional
+            Capture time in seconds. With ``repeat.motion_prior`` the distance driven since
+            the last frame is the last commanded speed times the time between the stamps
+            (without stamps: the taught frame period).
+        travelled : float, optional
+            Distance in metres driven since the last frame, measured by the caller (e.g.
+            wheel odometry); replaces the estimate from the commanded speed.
 
         Raises
         ------
@@ -339,13 +420,23 @@ class Repeater:
         """
         working, crop = working_image(image, self.config.image)
         maps = self.extractor.maps(working)
-        return self.step_maps(maps, crop, image_width=int(image.shape[1]))
+        return self.step_maps(maps, crop, image_width=int(image.shape[1]), stamp=stamp,
+                              travelled=travelled)
 
-    def step_maps(self, maps: GistMaps, crop: Crop, image_width: int) -> RepeatResult:
+    def step_maps(
+        self,
+        maps: GistMaps,
+        crop: Crop,
+        image_width: int,
+        *,
+        stamp: float | None = None,
+        travelled: float | None = None,
+    ) -> RepeatResult:
         """Like :meth:`step`, from precomputed gist maps of the frame."""
         rcfg = self.config.repeat
         paths, windows = self.route.paths, self.windows
         before = list(self.segments)
+        self._predict(stamp, travelled)
         # 1. The thesis's search of every path's current keyframe. Localization compares
         #    keyframe descriptors, so its windows are placed by these searches, fused.
         everyone = list(range(len(paths)))
@@ -363,8 +454,11 @@ class Repeater:
                 lefts.append(
                     int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1]))
                 )
-                locs.append(self._localize(maps, p, before[p], lefts[p]))
-            if rcfg.recover:
+                if self._progress is None:
+                    locs.append(self._localize(maps, p, before[p], lefts[p]))
+            if self._progress is not None:
+                locs = self._localize_filtered(maps, before, lefts)
+            elif rcfg.recover:
                 locs = self._recover(locs, maps, lefts)
             self.segments = [loc.segment for loc in locs]
         # 3. The heading, against the segment each path is now in (refine_heading) or was in.
@@ -410,6 +504,7 @@ class Repeater:
                                                                  strict=True)]))
         command = steer(heading_rad, self.config.control, stop=self.finished or maps.blank,
                         curvature=curvature)
+        self._last_speed = float(command.linear)
         segs = sorted(r.segment for r in results)
         result = RepeatResult(
             frame=self.frame,
@@ -426,18 +521,85 @@ class Repeater:
         self.frame += 1
         return result
 
-    def _localize(self, maps: GistMaps, p: int, i: int, left: int) -> Localization:
+    def _predict(self, stamp: float | None, travelled: float | None) -> None:
+        """Move the progress belief by the distance driven since the last frame."""
+        if self._progress is None:
+            return
+        if travelled is None:
+            dt = self._frame_period
+            if stamp is not None and self._last_stamp is not None:
+                dt = max(0.0, float(stamp) - self._last_stamp)
+            travelled = self._last_speed * dt
+        if stamp is not None:
+            self._last_stamp = float(stamp)
+        if self.frame > 0 or travelled != 0.0:
+            self._progress.predict(float(travelled))
+
+    def _localize_filtered(
+        self, maps: GistMaps, current: list[int], lefts: list[int]
+    ) -> list[Localization]:
+        """Localize all paths through the shared progress belief (``motion_prior``).
+
+        Each path scores the segments of its local window and every segment where the belief
+        holds mass (:meth:`ProgressFilter.support`). With ``a_s`` the angle between the path's
+        view and segment s's reconstruction and ``a`` the smallest of them, segment s's
+        log-likelihood is ``-(a_s^2 - a^2) / (2 max(threshold, a)^2)``: the route's threshold
+        is the spread of views within a segment, and a view that no candidate explains well
+        (other light, an obstacle) tells them apart less surely. The belief is weighed by the
+        mean over paths of the log-likelihood of the segment each taught frame lies in; each
+        path answers with the segment holding the belief's median frame.
+        """
+        filt = self._progress
+        assert filt is not None
+        rcfg = self.config.repeat
+        sigma = self.config.teach.threshold_rad
+        a, b = filt.support()
+        frames = np.arange(a, b)
+        ll = np.zeros(b - a)
+        spans = []
+        for p, path in enumerate(self.route.paths):
+            seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
+            lo, hi = local_window(path, current[p], rcfg.window_behind, rcfg.window_ahead)
+            lo, hi = min(lo, int(seg_of[0])), max(hi, int(seg_of[-1]) + 1)
+            loc = self._localize(maps, p, current[p], lefts[p], span=(lo, hi))
+            angle = np.arccos(np.clip(loc.similarity, -1.0, 1.0))
+            # The view's spread around the taught views: at least the route's own threshold,
+            # and as much as the best candidate leaves unexplained (a view unlike any taught
+            # one, in other light, tells the candidates apart less surely).
+            spread2 = max(sigma**2, float(angle.min()) ** 2)
+            path_ll = -(angle**2 - float(angle.min()) ** 2) / (2 * spread2)
+            inside = (seg_of >= lo) & (seg_of < hi)
+            ll += np.where(inside, path_ll[np.clip(seg_of - lo, 0, hi - lo - 1)], path_ll.min())
+            spans.append(loc)
+        filt.update(ll / len(self.route.paths), a)
+        median = filt.median
+        out = []
+        for path, loc in zip(self.route.paths, spans, strict=True):
+            seg = int(np.searchsorted(path.start_frames, median, side="right") - 1)
+            out.append(Localization(seg, loc.first, loc.similarity))
+        return out
+
+    def _localize(
+        self, maps: GistMaps, p: int, i: int, left: int, span: tuple[int, int] | None = None
+    ) -> Localization:
         """Localize path p around segment i with its window at ``left``.
 
         With ``localize_at="aligned"`` every candidate segment is compared at its own best
-        alignment within ``align_px`` of ``left`` (found by its keyframe).
+        alignment within ``align_px`` of ``left`` (found by its keyframe). ``span`` gives the
+        candidate segments ``[lo, hi)`` (default: the local window around i).
         """
         rcfg = self.config.repeat
         path, w = self.route.paths[p], self.windows[p]
+        if span is None:
+            lo, hi = local_window(path, i, rcfg.window_behind, rcfg.window_ahead)
+        else:
+            lo, hi = span
         if rcfg.localize_at != "aligned":
             d = maps.descriptor(left, w.width)
-            return localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
-        lo, hi = local_window(path, i, rcfg.window_behind, rcfg.window_ahead)
+            if span is None:
+                return localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
+            fixed = reconstruction_similarity(d, path.means[lo:hi], path.components[lo:hi])
+            return Localization(lo + int(np.argmax(fixed)), lo, fixed)
         r = rcfg.align_px
         # Where each candidate's content should be: at the fused heading, minus the rotation
         # taught between segment i and the candidate (a segment taught facing further left
@@ -452,8 +614,9 @@ class Repeater:
         sims = maps.similarity_curves(path.keyframes[lo:hi], lefts, w.width)
         outside = np.abs(lefts[None, :] - centres[:, None]) > r
         sims = np.where(outside, -np.inf, sims)
-        d = maps.descriptors(lefts[np.argmax(sims, axis=1)], w.width)
-        return localize(d, path, i, rcfg.window_behind, rcfg.window_ahead)
+        best = maps.descriptors(lefts[np.argmax(sims, axis=1)], w.width)
+        recon = reconstruction_similarity(best, path.means[lo:hi], path.components[lo:hi])
+        return Localization(lo + int(np.argmax(recon)), lo, recon)
 
     def _recover(
         self, locs: list[Localization], maps: GistMaps, lefts: list[int]

@@ -25,6 +25,19 @@ Methods (all in one pass over the query frames):
 ``thumbnail-sad``
     The SeqSLAM-style baseline of :mod:`~gisthoming.evaluation.baselines`; tracking within
     reference frames prev-2 .. prev+10 of the previous answer.
+``gisthoming-constant-speed``
+    Folders of images record no motion, so ``gisthoming`` localizes by the views alone. A robot
+    knows how far it drove (``repeat.motion_prior``, :mod:`~gisthoming.progress`). This method
+    assumes what such a robot would know if both runs were driven at one constant speed and
+    frame rate over the same stretch: the route is taught with one unit of distance per
+    reference frame, and every query frame drives ``(N_ref - 1) / (N_query - 1)`` units.
+    *Tracking* starts at the first frame; *global* starts with the belief spread over the whole
+    route (:meth:`~gisthoming.repeat.Repeater.reset` with ``anywhere=True``), so the views must
+    find the place. It is only as good as the assumption: compare it with ``dead-reckoning``.
+``dead-reckoning``
+    The same assumption without the views: query frame q answers reference frame
+    ``round(q (N_ref - 1) / (N_query - 1))`` in tracking; in global (no known start) it answers
+    the middle reference frame. What the distance alone explains.
 
 The route is used in memory (float32), not through a (float16) route file.
 """
@@ -68,7 +81,14 @@ ImageList = Sequence[NDArray[np.generic]]
 
 DEFAULT_METHOD = "gisthoming"
 EIGENSEGMENT_COMPONENTS = {"eigensegment-k2": 2, "eigensegment-k10": 10, "eigensegment-k50": 50}
-METHODS = (DEFAULT_METHOD, *EIGENSEGMENT_COMPONENTS, "keyframe", "thumbnail-sad")
+METHODS = (
+    DEFAULT_METHOD,
+    *EIGENSEGMENT_COMPONENTS,
+    "keyframe",
+    "thumbnail-sad",
+    "gisthoming-constant-speed",
+    "dead-reckoning",
+)
 SUMMARY_KEYS = (
     "recall_at_1_global",
     "recall_at_1_tracking",
@@ -300,10 +320,19 @@ class _RouteRun:
     tracking_answers: list[list[int]] = field(default_factory=list)
 
 
-def _teach(images: ImageList, config: Config) -> tuple[Route, IntArray]:
-    """Teach a route; also return the reference index of each taught (non-blank) frame."""
+def _teach(
+    images: ImageList, config: Config, *, timeline: bool = False
+) -> tuple[Route, IntArray]:
+    """Teach a route; also return the reference index of each taught (non-blank) frame.
+
+    ``timeline``: record a constant speed of one unit of distance per reference frame.
+    """
     teacher = Teacher(config)
-    used = [i for i, im in enumerate(images) if not teacher.add(im).blank]
+    used = [
+        i for i, im in enumerate(images)
+        if not teacher.add(im, timestamp=float(i) if timeline else None,
+                           forward_speed=1.0 if timeline else None).blank
+    ]
     try:
         route = teacher.finish()
     except RouteError as exc:
@@ -373,6 +402,13 @@ def evaluate_localization(
     runs += [_route_run(name, *taught[k]) for name, k in EIGENSEGMENT_COMPONENTS.items()]
     default = runs[0]
     droute, dused = taught[default_k]
+    # The constant-speed assumption: one unit of distance per reference frame, and this many
+    # units per query frame.
+    rate = (n_ref - 1) / max(1, n_query - 1)
+    cs_route, cs_used = _teach(reference.images, base, timeline=True)
+    cs_run = _route_run("gisthoming-constant-speed", cs_route, cs_used)
+    cs_global = Repeater(cs_route)
+    cs_global.reset(anywhere=True)
     paths = droute.paths
     centre = len(paths) // 2
 
@@ -426,6 +462,13 @@ def evaluate_localization(
             if run is default:
                 valid = seg_of_ref >= 0
                 similarity[qi, valid] = sims[centre][seg_of_ref[valid]]
+        # Constant speed: the same Repeater told how far each query frame drove.
+        travelled = 0.0 if qi == 0 else rate
+        for rep, answers in ((cs_run.repeater, cs_run.tracking_answers),
+                             (cs_global, cs_run.global_answers)):
+            res = rep.step_maps(maps, crop, image_width=int(image.shape[1]), travelled=travelled)
+            answers.append([int(m[r.segment]) for m, r in zip(cs_run.middles, res.paths,
+                                                              strict=True)])
         # Keyframes: global and within [i - behind, i + ahead] of the previous answer.
         kf_sims = [keyframe_similarity(d, p) for d, p in zip(descriptors, paths, strict=True)]
         kf_global.append(
@@ -464,6 +507,15 @@ def evaluate_localization(
         "thumbnail-sad", np.asarray(th_global, dtype=np.int64),
         np.asarray(th_tracking, dtype=np.int64), n_ref, 1.0,
     )  # fmt: skip
+    n_seg, med = segment_stats([p.frame_counts for p in cs_route.paths])
+    methods[cs_run.name] = MethodResult(
+        cs_run.name, lower_median(np.asarray(cs_run.global_answers).T),
+        lower_median(np.asarray(cs_run.tracking_answers).T), n_seg, med,
+    )  # fmt: skip
+    methods["dead-reckoning"] = MethodResult(
+        "dead-reckoning", np.full(n_query, (n_ref - 1) // 2, dtype=np.int64),
+        np.rint(np.arange(n_query) * rate).astype(np.int64), n_ref, 1.0,
+    )  # fmt: skip
 
     dataset = {
         "reference": reference.description,
@@ -490,7 +542,15 @@ def evaluate_localization(
             "previous answer, from segment 0",
             "thumbnail-sad": f"arg min over reference frames prev-{baselines.TRACK_BEHIND} .. "
             f"prev+{baselines.TRACK_AHEAD}, from frame 0",
+            "gisthoming-constant-speed": "Repeater with the progress belief from the first "
+            f"frame, told {rate:.6g} reference frames of distance per query frame",
+            "dead-reckoning": f"round(q * {rate:.6g})",
         },
+        "global_constant_speed": "the same Repeater with the belief spread over the whole "
+        "route at the first query frame (reset(anywhere=True)); dead-reckoning answers the "
+        "middle reference frame",
+        "constant_speed_assumption": "both runs driven at one constant speed and frame rate "
+        "over the same stretch: (N_ref - 1) / (N_query - 1) reference frames per query frame",
         "n_components": {DEFAULT_METHOD: default_k, **EIGENSEGMENT_COMPONENTS},
         "thumbnail": {
             "size": list(baselines.THUMBNAIL_SIZE),

@@ -19,6 +19,11 @@ unless ``image_reliability`` is ``reliable``), so frames that queue while one is
 skipped, never driven on late. The node publishes a zero
 Twist when it shuts down.
 
+Progress along the route (``repeat.motion_prior``, routes that recorded their motion): the
+Repeater gets each frame's header stamp and the forward speed the node actually sent (zero
+while it holds the robot still), so its belief moves by that speed times the time between
+stamps.
+
 Status (``std_msgs/msg/String``, one JSON object per processed frame). Repeat mode::
 
     {"mode": "repeat", "frame": 12, "stamp": 1712.5, "segment": 3, "segments": [3, 3, 4],
@@ -278,7 +283,7 @@ class GisthomingNode(Node):
         old = self.repeater
         assert old is not None
         new = Repeater(old.route, repeat=config.repeat, control=config.control)
-        new.segments, new.finished, new.frame = list(old.segments), old.finished, old.frame
+        new.take_state(old)
         self.repeater, self.config = new, config
 
     # --- frames -----------------------------------------------------------------------------
@@ -326,12 +331,13 @@ class GisthomingNode(Node):
 
     def _repeat_frame(self, image: ImageArray, stamp: float | None, t0: float) -> None:
         assert self.repeater is not None
-        result = self.repeater.step(image)
+        result = self.repeater.step(image, stamp=stamp)
         lost = not result.finished and result.confidence < self.min_confidence
         twist = Twist()
         if not (lost or result.finished):
             twist.linear.x = float(result.command.linear)
             twist.angular.z = float(result.command.angular)
+        self.repeater.sent(twist.linear.x)
         self.cmd_pub.publish(twist)
         self._last_accepted = time.monotonic()
         self._timed_out = False
@@ -382,6 +388,8 @@ class GisthomingNode(Node):
                 f"no fresh image on {self.image_sub.topic_name} for {silent:.2f} s: stopping"
             )
             self._timed_out = True
+        if self.repeater is not None:
+            self.repeater.sent(0.0)
         self.cmd_pub.publish(Twist())
 
     # --- saving and shutdown ----------------------------------------------------------------

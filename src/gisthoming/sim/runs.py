@@ -272,12 +272,12 @@ def repeat_trial(
     timing, poses, segments, heading = Timing(), [], [], []
     collisions, stopped = 0, "timed out"
     t_start = time.perf_counter()
-    for _ in range(limit):
+    for k in range(limit):
         pose = drive.pose
         image, hit = _look(sim, pose, timing)
         collisions += hit
         t1 = time.perf_counter()
-        result = repeater.step(image)
+        result = repeater.step(image, stamp=k * dt)
         timing.gisthoming_s += time.perf_counter() - t1
         poses.append(pose.as_array())
         segments.append(result.segment)

@@ -134,6 +134,10 @@ def test_motion_prior_tracks_the_synthetic_repeat(
     errors = _taught_frame_errors(rep, repeat_run, step=0.05)  # the true step
     assert errors.max() <= 3, errors
     assert rep.finished
+    # How sure it is, reported per frame: well within a metre on this run.
+    result = rep.step(repeat_run.frames[-1], travelled=0.0)
+    assert result.spread_m is not None and 0.0 < result.spread_m < 0.5
+    assert result.to_dict()["spread_m"] == pytest.approx(result.spread_m, abs=1e-4)
 
 
 def test_motion_prior_outweighs_a_view_that_says_nothing(
@@ -170,6 +174,7 @@ def test_route_without_motion_localizes_as_before(
     for frame in repeat_run.frames[:40]:
         a, b = rep.step(frame), off.step(frame)
         assert [p.segment for p in a.paths] == [p.segment for p in b.paths]
+    assert a.spread_m is None and a.to_dict()["spread_m"] is None
 
 
 def test_commanded_speed_and_stamps_move_the_belief(

@@ -547,6 +547,7 @@ def test_node_drives_the_simulated_robot_home(harness: Callable[..., Harness],
                 break
             base.step(Command(linear, angular), dt)
     assert finished
+    assert status["spread_m"] is not None  # the route recorded its motion: the belief is on
     score = score_trial(taught.trajectory, np.asarray(poses))
     assert score.success, score.reason
     assert score.cross_track_max_m < 0.5

@@ -135,6 +135,10 @@ class RepeatResult:
         The frame was constant (e.g. black); the state did not change.
     command : Command
         Velocity command (zero when finished or on a blank frame).
+    spread_m : float or None
+        Standard deviation of the progress belief in metres of taught distance (how sure the
+        Repeater is of its place along the route); None without the belief
+        (:attr:`Repeater.uses_motion`).
     """
 
     frame: int
@@ -147,6 +151,7 @@ class RepeatResult:
     finished: bool
     blank: bool
     command: Command
+    spread_m: float | None = None
 
     def to_dict(self, *, curves: bool = False) -> dict[str, Any]:
         """JSON-ready summary (``curves=True`` adds each path's similarity curve)."""
@@ -159,6 +164,7 @@ class RepeatResult:
             "linear_velocity": round(self.command.linear, 6),
             "angular_velocity": round(self.command.angular, 6),
             "confidence": round(self.confidence, 6),
+            "spread_m": None if self.spread_m is None else round(self.spread_m, 4),
             "finished": self.finished,
             "blank": self.blank,
             "paths": [],
@@ -517,6 +523,7 @@ class Repeater:
             finished=self.finished,
             blank=maps.blank,
             command=command,
+            spread_m=None if self._progress is None else self._progress.spread_m,
         )
         self.frame += 1
         return result

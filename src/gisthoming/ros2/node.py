@@ -28,12 +28,14 @@ Status (``std_msgs/msg/String``, one JSON object per processed frame). Repeat mo
 
     {"mode": "repeat", "frame": 12, "stamp": 1712.5, "segment": 3, "segments": [3, 3, 4],
      "progress": 0.25, "heading_px": 4.2, "heading_rad": 0.0131, "confidence": 0.83,
-     "finished": false, "lost": false, "blank": false, "linear": 0.3, "angular": -0.0131,
-     "processing_ms": 4.1, "dropped": 0}
+     "spread_m": 0.12, "finished": false, "lost": false, "blank": false, "linear": 0.3,
+     "angular": -0.0131, "processing_ms": 4.1, "dropped": 0}
 
 ``frame`` counts the frames the route follower processed, ``stamp`` is the image's header stamp
-(s), ``segment`` the median of the paths' ``segments``, ``linear``/``angular`` the Twist
-actually published (zero when finished or lost), ``dropped`` the stale frames skipped so far.
+(s), ``segment`` the median of the paths' ``segments``, ``spread_m`` the standard deviation of
+the progress belief in metres (null for a route without recorded motion),
+``linear``/``angular`` the Twist actually published (zero when finished or lost), ``dropped``
+the stale frames skipped so far.
 Teach mode: ``{"mode": "teach", "frame", "stamp", "segments", "new_segment", "blank",
 "processing_ms"}``.
 
@@ -471,6 +473,7 @@ def repeat_status(
         "heading_px": round(result.heading_px, 3),
         "heading_rad": round(result.heading_rad, 6),
         "confidence": round(result.confidence, 6),
+        "spread_m": None if result.spread_m is None else round(result.spread_m, 4),
         "finished": result.finished,
         "lost": lost,
         "blank": result.blank,

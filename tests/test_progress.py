@@ -217,3 +217,19 @@ def test_sent_speed_and_take_state(synthetic_runs: tuple[SyntheticRun, Synthetic
     assert other.segments == rep.segments and other.frame == rep.frame
     with pytest.raises(ValueError):
         other.take_state(Repeater(_route(teach_run, motion=True)))
+
+
+@pytest.mark.parametrize("kwargs", [{"stamp": float("nan")}, {"travelled": float("inf")}])
+def test_non_finite_stamp_or_distance_is_refused_and_changes_nothing(
+    kwargs: dict[str, float], synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    from gisthoming.errors import FrameError
+
+    teach_run, _ = synthetic_runs
+    rep = Repeater(_route(teach_run, motion=True))
+    assert rep._progress is not None
+    before = rep._progress.belief.copy()
+    with pytest.raises(FrameError, match="must be a finite number"):
+        rep.step(teach_run.frames[0], **kwargs)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(rep._progress.belief, before)
+    assert rep.frame == 0

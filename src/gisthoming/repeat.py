@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from gisthoming.config import Config, ControlConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, steer
 from gisthoming.eigensegment import reconstruction_similarity
+from gisthoming.errors import FrameError
 from gisthoming.gist import GistExtractor, GistMaps, normalize_descriptors
 from gisthoming.heading import (
     HeadingSearch,
@@ -439,6 +440,9 @@ class Repeater:
         travelled: float | None = None,
     ) -> RepeatResult:
         """Like :meth:`step`, from precomputed gist maps of the frame."""
+        for name, value in (("stamp (s)", stamp), ("travelled (m)", travelled)):
+            if value is not None and not math.isfinite(value):
+                raise FrameError(f"{name} must be a finite number, got {value}")
         rcfg = self.config.repeat
         paths, windows = self.route.paths, self.windows
         before = list(self.segments)

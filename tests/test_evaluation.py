@@ -213,13 +213,18 @@ def test_synthetic_every_method_reports_numbers(
         assert m["median_frame_error_global"] >= 0
         assert m["segments"] >= 1 and m["median_segment_frames"] >= 1
     assert summary["settings"]["threshold_rad"] == 0.1
-    # Measured: tracking 0.76 (global 0.25) with the +-2 frame ground truth. The misses are
-    # segment granularity (a segment answers with its middle frame; some span ~8 frames), not
-    # lost tracking: the median tracking error is 0 frames.
+    # Frame by frame, measured: tracking 0.76 (global 0.25) with the +-2 frame ground truth.
+    # The misses are segment granularity (a segment answers with its middle frame; some span
+    # ~8 frames), not lost tracking: the median tracking error is 0 frames.
+    f = summary["methods"]["eigensegment-k2"]
+    assert f["recall_at_1_tracking"] > 0.7
+    assert f["recall_at_1_tracking"] > f["recall_at_1_global"] + 0.3
+    assert f["median_frame_error_tracking"] == 0
+    # With the pace belief, measured 0.86 tracking and 0.85 global: from anywhere on the
+    # route, the sequence of views finds the place that single frames do not.
     g = summary["methods"]["gisthoming"]
-    assert g["recall_at_1_tracking"] > 0.7
-    assert g["recall_at_1_tracking"] > g["recall_at_1_global"] + 0.3
-    assert g["median_frame_error_tracking"] == 0
+    assert g["recall_at_1_tracking"] > 0.8 and g["median_frame_error_tracking"] == 0
+    assert g["recall_at_1_global"] > f["recall_at_1_global"] + 0.4
 
 
 def test_synthetic_output_file_is_self_describing(
@@ -309,12 +314,18 @@ def test_corridor_tracking_beats_keyframe_global(
     assert rc == 0
     m = summary["methods"]
     assert summary["dataset"]["n_reference"] == 111 and summary["dataset"]["n_query"] == 111
-    assert m["gisthoming"]["recall_at_1_tracking"] > m["keyframe"]["recall_at_1_global"]
+    # By the views alone, with the pace belief: measured 1.000 tracking and 0.874 global,
+    # against 0.775 and 0.342 frame by frame (eigensegment-k2) and 0.396 for thumbnails.
+    g, f = m["gisthoming"], m["eigensegment-k2"]
+    assert g["recall_at_1_tracking"] >= 0.98
+    assert g["recall_at_1_global"] > f["recall_at_1_global"] + 0.4
+    assert g["recall_at_1_global"] > m["thumbnail-sad"]["recall_at_1_global"] + 0.4
+    assert f["recall_at_1_tracking"] > m["keyframe"]["recall_at_1_global"]
     # Global with the distance driven: the belief starts spread over the whole route, so the
     # views must find the place (dead reckoning alone, knowing no start, is at chance); then
     # the distance keeps it. Measured 0.865 against 0.342 single-frame and 0.045 blind.
     cs, dr = m["gisthoming-constant-speed"], m["dead-reckoning"]
-    assert cs["recall_at_1_global"] > m["gisthoming"]["recall_at_1_global"] + 0.3
+    assert cs["recall_at_1_global"] > f["recall_at_1_global"] + 0.3
     assert dr["recall_at_1_global"] < 0.1 and dr["recall_at_1_tracking"] == 1.0
     assert cs["recall_at_1_tracking"] >= 0.98
     with capsys.disabled():

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gisthoming.config import RepeatConfig
-from gisthoming.progress import ProgressFilter, taught_distance
+from gisthoming.config import Config, RepeatConfig
+from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
 from gisthoming.repeat import Repeater
 from gisthoming.synthetic import SyntheticRun
 from gisthoming.teach import Teacher
@@ -163,18 +163,148 @@ def test_motion_prior_outweighs_a_view_that_says_nothing(
     assert lo - 5 <= 30 <= hi + 5
 
 
-def test_route_without_motion_localizes_as_before(
+def test_route_without_motion_and_no_pace_belief_localizes_as_before(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:
     teach_run, repeat_run = synthetic_runs
     bare = _route(teach_run, motion=False)
-    rep = Repeater(bare)
-    assert not rep.uses_motion
-    off = Repeater(bare, repeat=RepeatConfig(motion_prior=False))
+    rep = Repeater(bare, repeat=RepeatConfig(pace_prior=False))
+    assert not rep.uses_motion and not rep.estimates_pace and rep.pace is None
+    assert "local window" in rep.localization
+    off = Repeater(bare, repeat=RepeatConfig(motion_prior=False, pace_prior=False))
     for frame in repeat_run.frames[:40]:
         a, b = rep.step(frame), off.step(frame)
         assert [p.segment for p in a.paths] == [p.segment for p in b.paths]
     assert a.spread_m is None and a.to_dict()["spread_m"] is None
+
+
+# --- the pace belief (routes without recorded motion) ---------------------------------------
+
+
+def test_pace_filter_rates_span_the_range() -> None:
+    f = pace_filter(20, 0.1, 1.25, 0.05)
+    assert f.rates.size % 2 == 1 and f.rates.size > 5
+    assert f.rates[0] == pytest.approx(0.8) and f.rates[-1] == pytest.approx(1.25)
+    assert f.rates[f.rates.size // 2] == pytest.approx(1.0)
+    np.testing.assert_allclose(f.rate_belief, 1 / f.rates.size)
+    np.testing.assert_allclose(f.distance, np.arange(20))
+    assert pace_filter(20, 0.1, 1.0, 0.05).rates.tolist() == [1.0]
+    for bad in (0.5, float("nan")):
+        with pytest.raises(ValueError, match="pace_range"):
+            pace_filter(20, 0.1, bad, 0.05)
+    with pytest.raises(ValueError, match="rates"):
+        ProgressFilter(np.arange(5.0), 0.1, rates=(1.0, 0.5))
+    with pytest.raises(ValueError, match="rate_prior"):
+        ProgressFilter(np.arange(5.0), 0.1, rates=(0.5, 1.0), rate_prior=np.zeros(2))
+
+
+def _views(n: int, at: float, sigma: float = 2.0) -> np.ndarray:
+    """Log-likelihood of frames 0..n-1 for a view taken at (fractional) frame ``at``."""
+    return -0.5 * ((np.arange(n) - at) / sigma) ** 2
+
+
+def test_the_pace_is_estimated_from_the_views() -> None:
+    """The views come from a robot 1.5 taught frames per frame while the nominal step is 1:
+    the joint belief finds the pace and keeps up; a belief with the nominal pace alone
+    lags behind between views."""
+    n = 200
+    pace = ProgressFilter(np.arange(n, dtype=float), 0.1, rates=np.geomspace(0.5, 2.0, 13))
+    fixed = ProgressFilter(np.arange(n, dtype=float), 0.1)
+    for f in (pace, fixed):
+        f.update(_views(n, 0.0), 0)
+    errors = {id(pace): [], id(fixed): []}
+    for k in range(1, 60):
+        truth = 1.5 * k
+        for f in (pace, fixed):
+            f.predict(1.0)
+            errors[id(f)].append(abs(f.median - truth))
+            if k % 4 == 0:  # a view every fourth frame only
+                f.update(_views(n, truth), 0)
+    assert pace.rate == pytest.approx(1.5, abs=0.08)
+    assert max(errors[id(pace)][-20:]) <= 2
+    assert max(errors[id(fixed)][-20:]) > max(errors[id(pace)][-20:]) + 1
+
+
+def test_rate_change_draws_the_pace_anew() -> None:
+    f = ProgressFilter(np.arange(50.0), 0.1, rates=(0.5, 1.0, 2.0), rate_change=1.0,
+                       rate_prior=np.array([1.0, 2.0, 1.0]))
+    f.joint[:] = 0.0
+    f.joint[2, 10] = 1.0  # sure of pace 2
+    f.predict(1.0)
+    np.testing.assert_allclose(f.rate_belief, [0.25, 0.5, 0.25])
+    still = ProgressFilter(np.arange(50.0), 0.1, rates=(0.5, 1.0, 2.0))
+    still.joint[:] = 0.0
+    still.joint[2, 10] = 1.0
+    still.predict(1.0)
+    np.testing.assert_allclose(still.rate_belief, [0.0, 0.0, 1.0], atol=1e-12)
+    assert still.median == 12
+
+
+def test_which_belief_the_repeater_keeps(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    teach_run, _ = synthetic_runs
+    bare, moved = _route(teach_run, motion=False), _route(teach_run, motion=True)
+    assert Repeater(bare).estimates_pace and not Repeater(bare).uses_motion
+    assert "pace" in Repeater(bare).localization
+    assert Repeater(moved).uses_motion and not Repeater(moved).estimates_pace
+    thesis = Config().thesis()
+    assert not Repeater(bare, repeat=thesis.repeat).estimates_pace
+    assert not Repeater(moved, repeat=thesis.repeat).uses_motion
+
+
+def _replay(rep: Repeater, frames: list[np.ndarray], taught: list[int],
+            stamps: list[float] | None = None) -> np.ndarray:
+    """Replay recorded frames (the recording drove on); return |belief median - taught frame|."""
+    assert rep._progress is not None
+    errors = []
+    for j, (frame, k) in enumerate(zip(frames, taught, strict=True)):
+        rep.step(frame, stamp=None if stamps is None else stamps[j])
+        rep.sent(rep.config.control.forward_speed)
+        errors.append(abs(rep._progress.median - k))
+    return np.asarray(errors)
+
+
+def test_pace_belief_keeps_up_with_a_faster_repeat(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """The taught frames replayed skipping every fifth (1.25 taught frames per frame): the pace
+    belief follows and believes a pace above 1."""
+    teach_run, _ = synthetic_runs
+    bare = _route(teach_run, motion=False)
+    taught = [k for k in range(len(teach_run.frames)) if k % 5 != 4]
+    rep = Repeater(bare)
+    errors = _replay(rep, [teach_run.frames[k] for k in taught], taught)
+    assert errors.max() <= 2, errors
+    assert rep.pace is not None and rep.pace > 1.1
+
+
+def test_pace_belief_uses_the_stamps(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
+    """A route taught with timestamps (but no speed), repeated at half the frame rate: the
+    stamps say each frame moves two taught frames, so the pace stays about 1."""
+    teach_run, _ = synthetic_runs
+    teacher = Teacher()
+    for k, image in enumerate(teach_run.frames):
+        teacher.add(image, timestamp=0.1 * k)
+    route = teacher.finish()
+    rep = Repeater(route)
+    assert rep.estimates_pace
+    taught = list(range(0, len(teach_run.frames), 2))
+    errors = _replay(rep, [teach_run.frames[k] for k in taught], taught,
+                     stamps=[0.1 * k for k in taught])
+    assert errors.max() <= 2, errors
+    assert rep.pace == pytest.approx(1.0, abs=0.1)
+
+
+def test_pace_belief_finds_the_place_from_anywhere(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    teach_run, _ = synthetic_runs
+    rep = Repeater(_route(teach_run, motion=False))
+    rep.reset(anywhere=True)
+    taught = list(range(30, 60))
+    errors = _replay(rep, [teach_run.frames[k] for k in taught], taught)
+    assert errors[10:].max() <= 2, errors
 
 
 def test_commanded_speed_and_stamps_move_the_belief(

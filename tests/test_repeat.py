@@ -28,8 +28,13 @@ def route(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> Route:
 
 
 def _run(route: Route, frames: list[np.ndarray], **kwargs: object) -> list[RepeatResult]:
+    """Replay recorded frames: the recording drove on whatever the Repeater commanded."""
     repeater = Repeater(route, **kwargs)  # type: ignore[arg-type]
-    return [repeater.step(f) for f in frames]
+    results = []
+    for f in frames:
+        results.append(repeater.step(f))
+        repeater.sent(repeater.config.control.forward_speed)
+    return results
 
 
 @pytest.fixture(scope="module")
@@ -389,7 +394,8 @@ def test_corridor_ref_on_ref_is_monotonic_with_weighted_mean(
     corridor_route: Route, shared_dir: Callable[..., Path]
 ) -> None:
     results = _run(
-        corridor_route, _corridor(shared_dir, "ref"), repeat=RepeatConfig(fusion="weighted_mean")
+        corridor_route, _corridor(shared_dir, "ref"),
+        repeat=RepeatConfig(fusion="weighted_mean", pace_prior=False),
     )
     for p in range(corridor_route.n_paths):
         segs = _segments(results, p)
@@ -439,10 +445,11 @@ def test_corridor_query_reaches_the_end(
 def test_recovery_is_what_keeps_the_query_on_track(
     corridor_route: Route, shared_dir: Callable[..., Path]
 ) -> None:
-    """Without recovery (the thesis's independent paths) a path loses its place for good."""
+    """Without recovery (the thesis's independent paths) a path loses its place for good (both
+    localizing in the local window, without the pace belief)."""
     frames = _corridor(shared_dir, "query")
-    on = _run(corridor_route, frames)
-    off = _run(corridor_route, frames, repeat=RepeatConfig(recover=False))
+    on = _run(corridor_route, frames, repeat=RepeatConfig(pace_prior=False))
+    off = _run(corridor_route, frames, repeat=RepeatConfig(recover=False, pace_prior=False))
     assert on[-1].progress > off[-1].progress
     assert not off[-1].finished
 
@@ -466,7 +473,7 @@ def test_a_lost_path_finds_the_others(
     """Put path 1 far behind the other two; recovery brings it to them, independence does not."""
     frames = synthetic_runs[0].frames
     k = len(frames) - 10
-    rep = Repeater(route, repeat=RepeatConfig(recover=recover))
+    rep = Repeater(route, repeat=RepeatConfig(recover=recover, pace_prior=False))
     place = [int(np.searchsorted(p.start_frames, k, side="right") - 1) for p in route.paths]
     rep.segments = [place[0], 0, place[2]]
     result = rep.step(frames[k])

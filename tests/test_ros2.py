@@ -227,9 +227,11 @@ def test_following_the_taught_frames_finishes_and_stops(
     h = harness(repeat_params(route_file))
     statuses = [h.send(image) for image in synthetic_runs[0].frames]
     assert not statuses[0]["finished"] and statuses[-1]["finished"]
-    assert statuses[-1]["progress"] > 0.95
+    # It finishes near the end of the taught frames, not before (once stopped, it no longer
+    # moves its belief along the route, whatever the replayed frames do).
     first = next(i for i, s in enumerate(statuses) if s["finished"])
-    assert first > len(statuses) // 2
+    assert first >= 0.85 * len(statuses)
+    assert statuses[first]["progress"] > 0.85
     assert all(s["linear"] == 0.0 and s["angular"] == 0.0 for s in statuses[first:])
     assert all(s["linear"] > 0 for s in statuses[:first] if not s["lost"])
     t = time.monotonic()

@@ -180,7 +180,8 @@ def cmd_repeat(args: argparse.Namespace) -> int:
         cfg = cfg.replace(**changes)
     # Recorded frames moved as the recording robot drove, not as this Repeater commands: the
     # progress belief (repeat.motion_prior) moves by the recorded speed when the source has
-    # one, and is off otherwise.
+    # one, and is off otherwise; the pace belief (repeat.pace_prior, a route without recorded
+    # motion) is told the recording drove on at full speed.
     repeater: Repeater | None = None
     motion = "off: the route recorded no motion"
     previous: Frame | None = None
@@ -200,6 +201,8 @@ def cmd_repeat(args: argparse.Namespace) -> int:
                 repeater = Repeater(route, repeat=rcfg, control=cfg.control)
                 if repeater.uses_motion:
                     motion = "on: the distance the recording drove (speed x time)"
+                elif repeater.estimates_pace:
+                    motion = "pace: about one taught frame per frame, pace from the views"
                 elif cfg.repeat.motion_prior and not recorded:
                     motion = "off: the source records no speed"
                 elif not cfg.repeat.motion_prior:
@@ -208,6 +211,8 @@ def cmd_repeat(args: argparse.Namespace) -> int:
             if repeater.uses_motion:
                 travelled = _recorded_distance(previous, frame)
             result = repeater.step(frame.image, stamp=frame.timestamp, travelled=travelled)
+            if repeater.estimates_pace:
+                repeater.sent(repeater.config.control.forward_speed)
             previous = frame
             frames += 1
             if result.finished and first_finished is None:

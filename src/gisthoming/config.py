@@ -267,8 +267,18 @@ class RepeatConfig:
     The candidates are the local window and every segment where the belief holds mass; each
     path's segment is the one holding the belief's median. Near-ties between the views of
     neighbouring segments (a change of light) are then decided by the distance driven instead
-    of by whichever segment the path was in. Routes without recorded motion localize as
-    before, path by path in the local window.
+    of by whichever segment the path was in.
+    ``pace_prior`` (default on; False = the thesis's hard choice in the local window): for a
+    route that recorded no motion (taught from images or a video), the same belief over the
+    taught frames, moved each frame by about one taught frame (scaled by the time between
+    frames over the taught frame period where both are known, and by the commanded speed over
+    ``control.forward_speed``) at a pace the belief estimates jointly with the place
+    (:func:`gisthoming.progress.pace_filter`): between ``1 / pace_range`` and ``pace_range``
+    times the taught pace, a fraction ``pace_change`` of the belief taking a new pace from
+    that range each frame. Sequence matching, as SeqSLAM does over speeds of about 0.8 to
+    1.25; it assumes the route is repeated at about the taught pace, so a repeat at another
+    frame rate or speed (without timestamps in the route and frames) needs a wider
+    ``pace_range`` or ``pace_prior=False``.
     ``recover`` lets a path whose place along the route disagrees with another path's also
     score the segments around that other place, and move there if they explain its view
     better (see :meth:`gisthoming.repeat.Repeater._recover`); False = the thesis's
@@ -290,6 +300,9 @@ class RepeatConfig:
     rotation_prior: bool = True
     motion_prior: bool = True
     motion_noise: float = 0.1
+    pace_prior: bool = True
+    pace_range: float = 1.25
+    pace_change: float = 0.05
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -327,6 +340,12 @@ class RepeatConfig:
             raise ConfigError(
                 f"repeat.motion_noise must be in [0, 1], got {self.motion_noise}"
             )
+        if not isinstance(self.pace_prior, bool):
+            raise ConfigError(f"repeat.pace_prior must be true or false, got {self.pace_prior}")
+        if not (isinstance(self.pace_range, (int, float)) and 1 <= self.pace_range <= 10):
+            raise ConfigError(f"repeat.pace_range must be in [1, 10], got {self.pace_range}")
+        if not (isinstance(self.pace_change, (int, float)) and 0 <= self.pace_change <= 1):
+            raise ConfigError(f"repeat.pace_change must be in [0, 1], got {self.pace_change}")
         if not isinstance(self.rotation_prior, bool):
             raise ConfigError(
                 f"repeat.rotation_prior must be true or false, got {self.rotation_prior}"
@@ -448,6 +467,7 @@ THESIS_SETTINGS: dict[str, Any] = {
     "repeat.recover": False,
     "repeat.rotation_prior": False,
     "repeat.motion_prior": False,
+    "repeat.pace_prior": False,
     "repeat.fusion": "weighted_mean",
     "repeat.heading_template": "keyframe",
     "repeat.heading_similarity": "cosine",

@@ -13,6 +13,14 @@ Positions are *taught distances*: the arc length the teach run had driven at eac
 (:func:`taught_distance`, from the recorded speeds and timestamps). Each frame k covers the
 interval of distances closer to it than to its neighbours; the belief is the probability of each
 frame. Pure numpy; no I/O.
+
+Where the distance driven is not known, only that the robot keeps a roughly steady pace (a route
+taught from a video or an image folder, one unit of distance per taught frame), the filter can
+also estimate the pace: it then keeps the belief jointly over the taught frames and a set of
+*rates* (how many units one repeat frame moves for each nominal unit), lets the rate drift
+slowly, and the views pick the rate as they pick the place. This is sequence matching in the
+manner of SeqSLAM (Milford and Wyeth 2012), which searches straight lines of several speeds
+through a difference matrix, done causally and recursively.
 """
 
 from __future__ import annotations
@@ -71,6 +79,15 @@ class ProgressFilter:
         believes itself stopped; default a quarter of the median taught frame spacing.
     start : (int, int)
         Taught frames ``[a, b)`` the belief starts spread evenly over.
+    rates : sequence of float, optional
+        Rate hypotheses, shape (R,): each moves the belief by ``rate * travelled``. Default
+        ``(1.0,)``: the distance is known. With several, the belief is joint over rates and
+        frames (:attr:`joint`) and starts even over the rates.
+    rate_change : float, optional
+        Fraction of the belief whose rate is drawn anew from the prior at each prediction (the
+        pace changes now and then); 0..1.
+    rate_prior : ndarray, shape (R,), optional
+        Relative prior weight of each rate (default even); :meth:`reset` starts from it.
     """
 
     def __init__(
@@ -80,14 +97,29 @@ class ProgressFilter:
         *,
         floor: float | None = None,
         start: tuple[int, int] = (0, 1),
+        rates: tuple[float, ...] | NDArray[np.floating] = (1.0,),
+        rate_change: float = 0.0,
+        rate_prior: NDArray[np.floating] | None = None,
     ) -> None:
         s = np.asarray(distance, dtype=np.float64)
         if s.ndim != 1 or s.size < 1 or not np.isfinite(s).all() or (np.diff(s) < 0).any():
             raise ValueError("distance must be a finite, non-decreasing 1-D array")
         if not (math.isfinite(noise) and noise >= 0):
             raise ValueError(f"noise must be a finite number >= 0, got {noise}")
+        r = np.asarray(rates, dtype=np.float64).ravel()
+        if r.size < 1 or not np.isfinite(r).all() or (np.diff(r) <= 0).any():
+            raise ValueError("rates must be finite and increasing")
+        if not (math.isfinite(rate_change) and 0 <= rate_change <= 1):
+            raise ValueError(f"rate_change must be in [0, 1], got {rate_change}")
+        prior = np.ones(r.size) if rate_prior is None else np.asarray(rate_prior, np.float64)
+        if prior.shape != r.shape or not np.isfinite(prior).all() or (prior < 0).any() or (
+                prior.sum() <= 0):
+            raise ValueError("rate_prior must be one finite weight >= 0 per rate, not all 0")
         self.distance = s
         self.noise = float(noise)
+        self.rates = r
+        self._rate_prior = prior / prior.sum()
+        self.rate_change = float(rate_change)
         step = np.diff(s)
         spacing = float(np.median(step[step > 0])) if (step > 0).any() else 1.0
         self.floor = spacing / 4 if floor is None else float(floor)
@@ -96,39 +128,69 @@ class ProgressFilter:
         # at the first or last frame).
         mid = (s[1:] + s[:-1]) / 2
         self._edges = np.concatenate([[-np.inf], mid, [np.inf]])
-        self.belief = np.zeros(s.size)
+        #: Joint belief over rates and frames, shape (R, N), summing to 1.
+        self.joint = np.zeros((r.size, s.size))
         self.reset(start)
 
     def __len__(self) -> int:
         return int(self.distance.size)
 
     def reset(self, start: tuple[int, int]) -> None:
-        """Spread the belief evenly over taught frames ``[a, b)`` (clipped to the route)."""
+        """Spread the belief evenly over taught frames ``[a, b)`` (clipped to the route).
+
+        The rates start from their prior.
+        """
         a = min(max(0, int(start[0])), len(self) - 1)
         b = min(max(a + 1, int(start[1])), len(self))
-        self.belief[:] = 0.0
-        self.belief[a:b] = 1.0 / (b - a)
+        self.joint[:] = 0.0
+        self.joint[:, a:b] = self._rate_prior[:, None] / (b - a)
+
+    @property
+    def belief(self) -> FloatArray:
+        """Probability of each taught frame, shape (N,) (the joint summed over rates)."""
+        return np.asarray(self.joint.sum(axis=0), dtype=np.float64)
+
+    @property
+    def rate_belief(self) -> FloatArray:
+        """Probability of each rate, shape (R,)."""
+        return np.asarray(self.joint.sum(axis=1), dtype=np.float64)
+
+    def set_state(self, other: ProgressFilter) -> None:
+        """Take ``other``'s belief (a filter over the same frames and rates)."""
+        if other.joint.shape != self.joint.shape:
+            raise ValueError("set_state needs a filter over the same frames and rates")
+        self.joint[:] = other.joint
 
     def predict(self, travelled: float) -> None:
-        """Move the belief ``travelled`` metres along the route (negative: backwards)."""
-        sigma = self.noise * abs(travelled) + self.floor
+        """Move the belief ``travelled`` metres along the route (negative: backwards).
+
+        With several rates, a ``rate_change`` of the belief first takes a rate drawn from the
+        prior, then rate r moves its part of the belief ``r * travelled``.
+        """
+        m = self.rate_change
+        if m > 0 and self.rates.size > 1:
+            self.joint[:] = (1 - m) * self.joint + m * np.outer(self._rate_prior, self.belief)
         lo, hi = self.support(tail=1e-9)
-        src = np.arange(lo, hi)
-        w = self.belief[src]
-        centre = self.distance[src] + travelled
+        w = self.joint[:, lo:hi]  # (R, K)
+        src = np.flatnonzero(w.any(axis=0))
+        if src.size == 0:
+            return
+        w = w[:, src]
+        d = self.rates * travelled  # (R,)
+        sigma = self.noise * np.abs(d) + self.floor  # (R,)
+        centre = self.distance[lo + src][None, :] + d[:, None]  # (R, K)
         # Destination frames that can receive mass: within 6 sigma of any source.
-        a = int(np.searchsorted(self._edges, centre.min() - 6 * sigma, side="right")) - 1
-        b = int(np.searchsorted(self._edges, centre.max() + 6 * sigma, side="left"))
+        reach = 6 * float(sigma.max())
+        a = int(np.searchsorted(self._edges, centre.min() - reach, side="right")) - 1
+        b = int(np.searchsorted(self._edges, centre.max() + reach, side="left"))
         a, b = max(0, a), min(len(self), max(b, a + 1))
         edges = self._edges[a : b + 1]
         # Mass of source k landing in frame j: Phi((e_j+1 - c_k) / s) - Phi((e_j - c_k) / s).
-        if sigma > 0:
-            cdf = ndtr((edges[None, :] - centre[:, None]) / sigma)  # (K, J + 1)
-        else:
-            cdf = (edges[None, :] > centre[:, None]).astype(np.float64)
-        moved = w @ np.diff(cdf, axis=1)
-        self.belief[:] = 0.0
-        self.belief[a:b] = moved
+        z = edges[None, None, :] - centre[:, :, None]  # (R, K, J + 1)
+        safe = np.where(sigma > 0, sigma, 1.0)[:, None, None]
+        cdf = np.where(sigma[:, None, None] > 0, ndtr(z / safe), (z > 0).astype(np.float64))
+        self.joint[:] = 0.0
+        self.joint[:, a:b] = np.einsum("rk,rkj->rj", w, np.diff(cdf, axis=2))
         self._normalize()
 
     def update(self, log_likelihood: NDArray[np.floating], first: int) -> None:
@@ -143,10 +205,10 @@ class ProgressFilter:
         ll = np.where(np.isfinite(ll), ll, np.nanmin(np.where(np.isfinite(ll), ll, np.nan)))
         full = np.full(len(self), float(ll.min()))
         full[first : first + ll.size] = ll
-        w = self.belief * np.exp(full - full.max())
+        w = self.joint * np.exp(full - full.max())[None, :]
         if w.sum() <= 0 or not np.isfinite(w.sum()):
             return  # evidence contradicts the belief completely: keep the prediction
-        self.belief[:] = w
+        self.joint[:] = w
         self._normalize()
 
     def support(self, tail: float = TAIL_MASS) -> tuple[int, int]:
@@ -168,7 +230,35 @@ class ProgressFilter:
         mean = float(self.belief @ self.distance)
         return math.sqrt(max(0.0, float(self.belief @ (self.distance - mean) ** 2)))
 
+    @property
+    def rate(self) -> float:
+        """The belief's mean rate."""
+        return float(self.rate_belief @ self.rates)
+
     def _normalize(self) -> None:
-        total = float(self.belief.sum())
+        total = float(self.joint.sum())
         if total > 0 and math.isfinite(total):
-            self.belief /= total
+            self.joint /= total
+
+
+
+#: Spacing of the pace hypotheses of :func:`pace_filter`, in log pace (about 4 %).
+PACE_STEP = 0.04
+
+
+def pace_filter(n_frames: int, noise: float, pace_range: float, change: float
+                ) -> ProgressFilter:
+    """A filter over ``n_frames`` taught frames one unit apart that also estimates the pace.
+
+    For a route that recorded no motion: each repeat frame is expected to move about one taught
+    frame (times what the caller knows of the timing), at an unknown pace between
+    ``1 / pace_range`` and ``pace_range`` (evenly likely, log-spaced about 4 % apart, as
+    SeqSLAM searches the speeds between about 0.8 and 1.25); at each frame a fraction
+    ``change`` of the belief takes a new pace from that range.
+    """
+    if not (math.isfinite(pace_range) and pace_range >= 1):
+        raise ValueError(f"pace_range must be >= 1, got {pace_range}")
+    half = math.ceil(math.log(pace_range) / PACE_STEP)
+    rates = np.geomspace(1 / pace_range, pace_range, 2 * half + 1) if half else np.ones(1)
+    return ProgressFilter(np.arange(n_frames, dtype=np.float64), noise, rates=rates,
+                          rate_change=change)

@@ -31,8 +31,11 @@ motion, localization goes through one belief over the taught frames shared by th
 (:class:`~gisthoming.progress.ProgressFilter`), moved each frame by the distance driven (the
 speed last commanded times the time since the previous stamp, or a distance the caller
 measured) and weighed by how well the candidate segments reconstruct each path's view;
-every path answers with the segment that holds the belief's median. ``motion_prior=False`` and
-routes without recorded motion use the local window as above (Algorithm 2, with recovery).
+every path answers with the segment that holds the belief's median. For a route that recorded
+no motion, ``RepeatConfig.pace_prior`` (on by default) keeps the same belief over the taught
+frames one unit apart and estimates the pace with it (about one taught frame per frame, see
+:func:`~gisthoming.progress.pace_filter`). With both off (the thesis) localization uses the
+local window as above (Algorithm 2, with recovery).
 
 Confidence: for each path, the weight (max - min similarity) of the thesis's search, the cosine
 similarity of the current keyframe over the path's window positions, divided by the weight the
@@ -65,7 +68,7 @@ from gisthoming.heading import (
 )
 from gisthoming.localize import Localization, local_window, localize
 from gisthoming.preprocess import Crop, working_image
-from gisthoming.progress import ProgressFilter, taught_distance
+from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
 from gisthoming.route import Route
 
 FloatArray = NDArray[np.float32]
@@ -340,18 +343,31 @@ class Repeater:
         self._yaw_px = [segment_yaw(route, p) * px_per_rad for p in range(route.n_paths)]
         # The shared belief over the taught frames (repeat.motion_prior), for routes that
         # recorded how far they went.
+        # Or, for a route that recorded no motion (repeat.pace_prior), over the taught frames
+        # one unit apart, with the pace estimated too.
         self._progress: ProgressFilter | None = None
+        self._pace = False
         self._frame_period = 0.0
         distance = taught_distance(route.motion.timestamps, route.motion.forward_speed)
+        stamps = np.asarray(route.motion.timestamps, dtype=np.float64)
         if rcfg.motion_prior and distance is not None and distance.size == route.n_frames:
             self._progress = ProgressFilter(distance, rcfg.motion_noise)
             self._frame_period = float(np.median(np.diff(route.motion.timestamps)))
+        elif rcfg.pace_prior and distance is None and route.n_frames > 1:
+            self._progress = pace_filter(route.n_frames, rcfg.motion_noise, rcfg.pace_range,
+                                         rcfg.pace_change)
+            self._pace = True
+            # The taught frame period, where the route kept timestamps (0: unknown).
+            if stamps.size == route.n_frames and np.isfinite(stamps).all():
+                period = float(np.median(np.diff(stamps)))
+                self._frame_period = period if period > 0 else 0.0
         self.reset(start_segment)
 
     def reset(self, segment: int = 0, *, anywhere: bool = False) -> None:
         """Start again from ``segment`` on every path.
 
-        ``anywhere`` (with the progress belief only, see :attr:`uses_motion`): the robot may be
+        ``anywhere`` (with a progress belief only, see :attr:`uses_motion` and
+        :attr:`estimates_pace`): the robot may be
         anywhere along the route; the belief starts even over the whole route, and the first
         frames find the place among all segments.
         """
@@ -390,7 +406,7 @@ class Repeater:
         self.segments, self.finished, self.frame = list(other.segments), other.finished, other.frame
         self._last_speed, self._last_stamp = other._last_speed, other._last_stamp
         if self._progress is not None and other._progress is not None:
-            self._progress.belief[:] = other._progress.belief
+            self._progress.set_state(other._progress)
 
     @property
     def uses_motion(self) -> bool:
@@ -398,7 +414,32 @@ class Repeater:
 
         True with ``repeat.motion_prior`` and a route that recorded its motion.
         """
-        return self._progress is not None
+        return self._progress is not None and not self._pace
+
+    @property
+    def estimates_pace(self) -> bool:
+        """Whether localization uses a belief that estimates the pace (``repeat.pace_prior``).
+
+        True with ``repeat.pace_prior`` and a route that recorded no motion.
+        """
+        return self._pace
+
+    @property
+    def localization(self) -> str:
+        """How this Repeater localizes, in words (for logs and summaries)."""
+        if self.uses_motion:
+            return "progress belief moved by the distance driven (repeat.motion_prior)"
+        if self._pace:
+            r = self.config.repeat.pace_range
+            return (f"progress belief at about one taught frame per frame, pace {1 / r:.2g}x "
+                    f"to {r:.3g}x estimated from the views (repeat.pace_prior)")
+        rcfg = self.config.repeat
+        return f"local window of segments [i-{rcfg.window_behind}, i+{rcfg.window_ahead}]"
+
+    @property
+    def pace(self) -> float | None:
+        """The believed pace, taught frames per nominal step (None without the pace belief)."""
+        return self._progress.rate if self._pace and self._progress is not None else None
 
     def step(
         self,
@@ -418,7 +459,9 @@ class Repeater:
             (without stamps: the taught frame period).
         travelled : float, optional
             Distance in metres driven since the last frame, measured by the caller (e.g.
-            wheel odometry); replaces the estimate from the commanded speed.
+            wheel odometry); replaces the estimate from the commanded speed. With the pace
+            belief (:attr:`estimates_pace`, a route without recorded motion) it is the nominal
+            number of taught frames moved instead, which the believed pace scales.
 
         Raises
         ------
@@ -527,7 +570,7 @@ class Repeater:
             finished=self.finished,
             blank=maps.blank,
             command=command,
-            spread_m=None if self._progress is None else self._progress.spread_m,
+            spread_m=None if self._progress is None or self._pace else self._progress.spread_m,
         )
         self.frame += 1
         return result
@@ -536,7 +579,15 @@ class Repeater:
         """Move the progress belief by the distance driven since the last frame."""
         if self._progress is None:
             return
-        if travelled is None:
+        if self._pace and travelled is None:
+            # About one taught frame per frame while the robot was told to drive at full speed,
+            # by the time between frames where it and the taught frame period are known.
+            frames = 1.0
+            if stamp is not None and self._last_stamp is not None and self._frame_period > 0:
+                frames = max(0.0, float(stamp) - self._last_stamp) / self._frame_period
+            full = max(self.config.control.forward_speed, 1e-9)
+            travelled = frames * min(1.0, max(0.0, self._last_speed) / full)
+        elif travelled is None:
             dt = self._frame_period
             if stamp is not None and self._last_stamp is not None:
                 dt = max(0.0, float(stamp) - self._last_stamp)

@@ -3,8 +3,8 @@
 ::
 
     gisthoming evaluate localization --reference DIR --query DIR --ground-truth FILE|same
-        [--tolerance N] [--threshold RAD] [--json] [--plot FILE.png] [--output RESULTS.json]
-        [-q]
+        [--tolerance N] [--threshold RAD] [--config FILE.json] [--json] [--plot FILE.png]
+        [--output RESULTS.json] [-q]
 
 Argument parsing stays here; :func:`~gisthoming.evaluation.localization.evaluate_localization`
 does the work. User errors raise :class:`~gisthoming.errors.GisthomingError` (one line; the
@@ -57,6 +57,9 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
                      help="with --ground-truth same: frames either side (default 0)")
     loc.add_argument("--threshold", type=float, metavar="RAD",
                      help="segmentation threshold of every taught route (default 0.1 rad)")
+    loc.add_argument("--config", metavar="FILE.json",
+                     help="gisthoming configuration sections every method starts from, as for "
+                     "'gisthoming teach --config' (e.g. {\"repeat\": {\"pace_change\": 0.1}})")
     loc.add_argument("--json", action="store_true",
                      help='print {"dataset", "settings", "methods"} as JSON instead of a table')
     loc.add_argument("--plot", metavar="FILE.png",
@@ -74,9 +77,11 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
 
 def cmd_localization(args: argparse.Namespace) -> int:
     """Run ``evaluate localization`` from parsed arguments; return the exit status."""
+    from gisthoming.cli import _config_from_args
     from gisthoming.evaluation.groundtruth import load_ground_truth, same_index_ground_truth
     from gisthoming.evaluation.localization import evaluate_localization, load_frames
 
+    base = _config_from_args(argparse.Namespace(config=args.config))
     same = args.ground_truth == "same"
     if args.tolerance is not None and not same:
         raise GisthomingError("--tolerance is only used with --ground-truth same")
@@ -97,7 +102,7 @@ def cmd_localization(args: argparse.Namespace) -> int:
         gt = load_ground_truth(args.ground_truth, len(query), len(reference))
     show = not args.quiet and sys.stderr.isatty()
     result = evaluate_localization(reference, query, gt, threshold_rad=args.threshold,
-                                   progress=show)
+                                   config=base, progress=show)
     if output is not None:
         write_json_atomic(output, result.to_output())
     if plot is not None:

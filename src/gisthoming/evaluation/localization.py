@@ -8,16 +8,23 @@ Methods (all in one pass over the query frames):
 
 ``gisthoming``
     The route taught with the default :class:`~gisthoming.config.Config` (only the threshold
-    may change). *Global*: for every path, the query's descriptor at the path's taught window
-    position is compared with the eigensegments of **all** segments
-    (:func:`~gisthoming.localize.localize_global`). *Tracking*: a
-    :class:`~gisthoming.repeat.Repeater` with its defaults runs over the query sequence from
-    segment 0 (local window [i-1, i+4], heading search, aligned localization, recovery); each
-    path answers with its current segment. Both modes answer with the lower median over the
-    paths of the paths' answered frames.
+    may change), repeated by a :class:`~gisthoming.repeat.Repeater` with its defaults. Folders
+    of images record no motion, so the Repeater keeps its pace belief
+    (``repeat.pace_prior``, :func:`~gisthoming.progress.pace_filter`): each query frame is
+    expected to move about one reference frame, at a pace between 0.8x and 1.25x (by default)
+    that the views estimate along with the place. *Tracking* starts at segment 0; *global*
+    starts with the belief spread over the whole route
+    (:meth:`~gisthoming.repeat.Repeater.reset` with ``anywhere=True``), so the views must find
+    the place. Each path answers with its current
+    segment; both modes answer with the lower median over the paths of the paths' answers.
 ``eigensegment-k2``, ``eigensegment-k10``, ``eigensegment-k50``
-    The same with ``teach.n_components`` = 2, 10, 50 (thesis Fig. 4.3). With the default
-    ``n_components = 2``, ``eigensegment-k2`` is the ``gisthoming`` route itself.
+    The views frame by frame, with ``teach.n_components`` = 2, 10, 50 (thesis Fig. 4.3; with
+    the default ``n_components = 2``, ``eigensegment-k2`` is the ``gisthoming`` route).
+    *Global*: for every path, the query's descriptor at the path's taught window position is
+    compared with the eigensegments of **all** segments
+    (:func:`~gisthoming.localize.localize_global`). *Tracking*: a Repeater without the pace
+    belief (``pace_prior=False``: local window [i-1, i+4], heading search, aligned
+    localization, recovery), from segment 0.
 ``keyframe``
     The default route's keyframes compared directly by cosine similarity
     (:func:`~gisthoming.localize.keyframe_similarity`), arg max; global over all segments,
@@ -340,9 +347,11 @@ def _teach(
     return route, np.asarray(used, dtype=np.int64)
 
 
-def _route_run(name: str, route: Route, used: IntArray) -> _RouteRun:
+def _route_run(name: str, route: Route, used: IntArray, config: Config | None = None
+               ) -> _RouteRun:
     middles = [used[segment_middle_frames(p.start_frames, p.frame_counts)] for p in route.paths]
-    return _RouteRun(name, route, Repeater(route), middles)
+    repeat = None if config is None else config.repeat
+    return _RouteRun(name, route, Repeater(route, repeat=repeat), middles)
 
 
 def evaluate_localization(
@@ -351,6 +360,7 @@ def evaluate_localization(
     ground_truth: GroundTruth,
     *,
     threshold_rad: float | None = None,
+    config: Config | None = None,
     progress: bool = False,
 ) -> LocalizationEvaluation:
     """Run every method of :data:`METHODS` on the query frames.
@@ -363,6 +373,9 @@ def evaluate_localization(
         Checked against N_query and N_ref (see :mod:`~gisthoming.evaluation.groundtruth`).
     threshold_rad : float, optional
         ``teach.threshold_rad`` of every taught route (default: the Config's, 0.1 rad).
+    config : Config, optional
+        What every method starts from (default ``Config()``); the methods then change only
+        what they name (``teach.n_components``, ``repeat.pace_prior``).
     progress : bool
         Show a progress bar over the query frames on stderr.
 
@@ -386,7 +399,7 @@ def evaluate_localization(
             f"ground truth {gt.source} does not fit runs of {n_query} query and {n_ref} "
             "reference frames"
         )
-    base = Config()
+    base = Config() if config is None else config
     if threshold_rad is not None:
         base = base.replace(**{"teach.threshold_rad": float(threshold_rad)})
     timings: dict[str, float] = {}
@@ -398,10 +411,15 @@ def evaluate_localization(
         taught[k] = _teach(reference.images, base.replace(**{"teach.n_components": k}))
     timings["teach"] = time.perf_counter() - t0
     default_k = base.teach.n_components
-    runs = [_route_run(DEFAULT_METHOD, *taught[default_k])]
-    runs += [_route_run(name, *taught[k]) for name, k in EIGENSEGMENT_COMPONENTS.items()]
-    default = runs[0]
+    frame_by_frame = base.replace(**{"repeat.pace_prior": False})
+    runs = [_route_run(name, *taught[k], frame_by_frame)
+            for name, k in EIGENSEGMENT_COMPONENTS.items()]
     droute, dused = taught[default_k]
+    default = next(r for r in runs if r.route is droute)  # its single-frame similarities
+    # gisthoming: the default Repeater with its pace belief, from segment 0 and from anywhere.
+    gm_run = _route_run(DEFAULT_METHOD, droute, dused)
+    gm_global = Repeater(droute)
+    gm_global.reset(anywhere=True)
     # The constant-speed assumption: one unit of distance per reference frame, and this many
     # units per query frame.
     rate = (n_ref - 1) / max(1, n_query - 1)
@@ -462,12 +480,18 @@ def evaluate_localization(
             if run is default:
                 valid = seg_of_ref >= 0
                 similarity[qi, valid] = sims[centre][seg_of_ref[valid]]
-        # Constant speed: the same Repeater told how far each query frame drove.
-        travelled = 0.0 if qi == 0 else rate
-        for rep, answers in ((cs_run.repeater, cs_run.tracking_answers),
-                             (cs_global, cs_run.global_answers)):
-            res = rep.step_maps(maps, crop, image_width=int(image.shape[1]), travelled=travelled)
-            answers.append([int(m[r.segment]) for m, r in zip(cs_run.middles, res.paths,
+        # gisthoming: about one reference frame per query frame, at the pace it believes.
+        # Constant speed: the same Repeater on a route taught with a timeline, told how far
+        # each query frame drove.
+        for run, rep, answers, travelled in (
+            (gm_run, gm_run.repeater, gm_run.tracking_answers, 1.0),
+            (gm_run, gm_global, gm_run.global_answers, 1.0),
+            (cs_run, cs_run.repeater, cs_run.tracking_answers, rate),
+            (cs_run, cs_global, cs_run.global_answers, rate),
+        ):
+            res = rep.step_maps(maps, crop, image_width=int(image.shape[1]),
+                                travelled=0.0 if qi == 0 else travelled)
+            answers.append([int(m[r.segment]) for m, r in zip(run.middles, res.paths,
                                                               strict=True)])
         # Keyframes: global and within [i - behind, i + ahead] of the previous answer.
         kf_sims = [keyframe_similarity(d, p) for d, p in zip(descriptors, paths, strict=True)]
@@ -489,7 +513,7 @@ def evaluate_localization(
     timings["query"] = time.perf_counter() - t0
 
     methods: dict[str, MethodResult] = {}
-    for run in runs:
+    for run in [gm_run, *runs]:
         n_seg, med = segment_stats([p.frame_counts for p in run.route.paths])
         methods[run.name] = MethodResult(
             run.name,
@@ -533,11 +557,19 @@ def evaluate_localization(
         "segments_per_path": list(droute.segments),
         "answer": "lower median over paths of each path's answered reference frame; a segment "
         "answers with its middle frame (start + (count - 1) // 2)",
-        "global": "all segments (or reference frames) compared; eigensegments with the query's "
-        "descriptor at each path's taught window position",
+        "global": "eigensegment methods, keyframe, thumbnail-sad: all segments (or reference "
+        "frames) compared, frame by frame; eigensegments with the query's descriptor at each "
+        "path's taught window position",
+        "gisthoming": "gisthoming.repeat.Repeater with its defaults and its pace belief "
+        "(repeat.pace_prior: one reference frame per query frame at a pace of "
+        f"1/{cfg.repeat.pace_range:g} to {cfg.repeat.pace_range:g} estimated from the views, "
+        f"pace_change {cfg.repeat.pace_change:g}); tracking "
+        "from segment 0, global from the belief spread over the whole route "
+        "(reset(anywhere=True))",
         "tracking": {
-            "eigensegment methods": "gisthoming.repeat.Repeater with its defaults from segment 0 "
-            f"(local window [i-{behind}, i+{ahead}], localize_at={cfg.repeat.localize_at})",
+            "eigensegment methods": "gisthoming.repeat.Repeater with pace_prior=false from "
+            f"segment 0 (local window [i-{behind}, i+{ahead}], "
+            f"localize_at={cfg.repeat.localize_at})",
             "keyframe": f"arg max over segments [i-{behind}, i+{ahead}] around each path's "
             "previous answer, from segment 0",
             "thumbnail-sad": f"arg min over reference frames prev-{baselines.TRACK_BEHIND} .. "

@@ -22,7 +22,10 @@ Twist when it shuts down.
 Progress along the route (``repeat.motion_prior``, routes that recorded their motion): the
 Repeater gets each frame's header stamp and the forward speed the node actually sent (zero
 while it holds the robot still), so its belief moves by that speed times the time between
-stamps.
+stamps. For a route without recorded motion (``repeat.pace_prior``) the belief moves about one
+taught frame per frame while the node drives (scaled by the time between stamps over the
+taught frame period where the route kept timestamps) at a pace it estimates; the start-up log
+line says which.
 
 Status (``std_msgs/msg/String``, one JSON object per processed frame). Repeat mode::
 
@@ -171,6 +174,8 @@ class GisthomingNode(Node):
             f" ({route.n_frames} frames, segments {', '.join(map(str, route.segments))})"
             if route else ""
         )
+        if self.repeater is not None:
+            what += f"; localization: {self.repeater.localization}"
         self.get_logger().info(
             f"{self.mode} mode, {what}, camera {self.image_sub.topic_name} "
             f"({self.transport}, {self._param('image_reliability')}), "

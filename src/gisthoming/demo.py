@@ -10,7 +10,6 @@ route file, a per-frame JSON log and a picture.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -65,17 +64,14 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: b
     route = teacher.finish({"source": f"synthetic corridor, {length_m:g} m, seed 0"})
     route_path = out / "corridor.route"
     n_bytes = save_route(route, route_path)
-    repeat_cfg = route.config.repeat
-    if thesis:
-        repeat_cfg = dataclasses.replace(
-            repeat_cfg, localize_at="path", refine_heading=False, recover=False,
-            fusion="weighted_mean", heading_similarity="cosine", heading_template="keyframe",
-        )  # fmt: skip
+    # The thesis's repeat settings (Config.thesis(); the route was taught with the defaults).
+    repeat_cfg = route.config.thesis().repeat if thesis else route.config.repeat
     repeater = Repeater(route, repeat=repeat_cfg)
     results = []
     with (out / "repeat.jsonl").open("w") as log:
         for frame in tqdm(again.frames, desc="repeat", disable=quiet or None, leave=False):
             r = repeater.step(frame)
+            repeater.sent(repeater.config.control.forward_speed)  # the recording drove on
             results.append(r)
             log.write(json.dumps(r.to_dict()) + "\n")
     f = (WIDTH / 2) / math.tan(math.radians(HFOV / 2))

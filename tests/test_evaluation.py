@@ -260,6 +260,7 @@ def test_same_ground_truth_and_table(
         ("empty_query", "query: no images"),
         ("gt_beyond", "line 2: query frame 999 does not exist"),
         ("tolerance_without_same", "--tolerance is only used"),
+        ("bad_config", "repeat.pace_range must be in [1, 10]"),
     ],
 )
 def test_command_user_errors_are_one_line_exit_2(
@@ -278,6 +279,10 @@ def test_command_user_errors_are_one_line_exit_2(
         bad = tmp_path / "bad.csv"
         bad.write_text("query,ref_first,ref_last\n999,0,1\n", encoding="utf-8")
         args["gt"] = str(bad)
+    elif case == "bad_config":
+        bad = tmp_path / "bad.json"
+        bad.write_text('{"repeat": {"pace_range": 0.5}}', encoding="utf-8")
+        extra = ["--config", str(bad)]
     else:
         extra = ["--tolerance", "2"]
     rc = main(["localization", "--reference", args["ref"], "--query", args["query"],
@@ -286,6 +291,28 @@ def test_command_user_errors_are_one_line_exit_2(
     assert rc == 2
     assert err.count("\n") == 1 and err.startswith("gisthoming: error: ")
     assert message in err
+
+
+def test_config_sets_what_every_method_starts_from(
+    synthetic_dataset: tuple[Path, Path, Path], synthetic_json: tuple[dict[str, Any], Any],
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """With the pace belief off, gisthoming answers as the frame-by-frame route does in
+    tracking (the local window)."""
+    ref, query, gt = synthetic_dataset
+    cfg = tmp_path / "off.json"
+    cfg.write_text('{"repeat": {"pace_prior": false}}', encoding="utf-8")
+    out = tmp_path / "off.out.json"
+    rc = main(["localization", "--reference", str(ref), "--query", str(query),
+               "--ground-truth", str(gt), "--config", str(cfg), "--output", str(out), "-q"])
+    assert rc == 0
+    capsys.readouterr()
+    off = json.loads(out.read_text(encoding="utf-8"))
+    assert off["settings"]["config"]["repeat"]["pace_prior"] is False
+    answers = off["answers"]
+    assert answers["gisthoming"]["tracking"] == answers["eigensegment-k2"]["tracking"]
+    default = synthetic_json[1]["answers"]
+    assert default["gisthoming"]["tracking"] != answers["gisthoming"]["tracking"]
 
 
 def test_plot_writes_a_png(synthetic_dataset: tuple[Path, Path, Path], tmp_path: Path) -> None:

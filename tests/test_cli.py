@@ -306,6 +306,8 @@ def test_repeat_on_the_teach_frames_finishes(
     assert summary["frames"] == len(records) == N_FRAMES
     assert summary["segments"] == default_info["segments"]
     assert summary["finished"] is True and summary["progress"] == 1.0
+    # A route taught from image files records no motion: the pace belief localizes.
+    assert summary["motion_prior"].startswith("pace")
     assert summary["final_segments"] == [s - 1 for s in default_info["segments"]]
     last = records[-1]
     assert last["finished"] is True and last["progress"] == 1.0

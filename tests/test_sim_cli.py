@@ -92,6 +92,23 @@ def test_same_seed_same_trials(world: tuple[Path, Path], capsys: pytest.CaptureF
     assert runs[0] != runs[2]
 
 
+def test_camera_only_teaches_without_motion(world: tuple[Path, Path], tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    xml, route = world
+    out = tmp_path / "res.json"
+    code = main(["simulate", "--world", str(xml), "--route", str(route), "--trials", "1",
+                 "--json", "-q", "--length", "1.5", "--width", "320", "--height", "240",
+                 "--camera-only", "--output", str(out), "--save-route", str(tmp_path / "c.route")])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0, summary
+    assert json.loads(out.read_text())["settings"]["trial"]["record_motion"] is False
+    from gisthoming.repeat import Repeater
+    from gisthoming.routefile import load_route
+
+    taught = load_route(tmp_path / "c.route")
+    assert Repeater(taught).estimates_pace and not Repeater(taught).uses_motion
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [

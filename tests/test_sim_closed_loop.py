@@ -60,6 +60,25 @@ def test_repeat_from_an_offset_start_reaches_the_goal(
         assert trial.score.segments_reached >= trial.score.segments - 3  # localized to the end
 
 
+def test_a_route_taught_by_the_camera_alone_repeats_with_its_pace(
+    hallway_taught: tuple[Simulator, TeachRun],
+) -> None:
+    """Taught from frames and stamps only (no odometry): the repeat estimates its pace and
+    still reaches the goal."""
+    sim, _ = hallway_taught
+    tc = TrialConfig(record_motion=False)
+    taught = teach_run(sim, trial=tc, seed=0)
+    route = taught.route
+    assert np.isnan(route.motion.forward_speed).all()
+    assert np.isfinite(route.motion.timestamps).all()
+    trial = repeat_trial(sim, taught, tc, index=0, seed=0)
+    assert trial.score.success, trial.score.reason
+    assert trial.score.goal_error_m < 0.5
+    from gisthoming.repeat import Repeater
+
+    assert Repeater(route).estimates_pace
+
+
 def test_thesis_controller_still_runs(hallway_taught: tuple[Simulator, TeachRun]) -> None:
     sim, taught = hallway_taught
     thesis = dataclasses.replace(Config().repeat, localize_at="path", refine_heading=False,

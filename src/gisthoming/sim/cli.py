@@ -66,6 +66,9 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--yaw", type=float, default=10.0, help="largest start yaw offset, deg (10)")
     s.add_argument("--noise", type=float, default=0.05, help="wheel speed noise, relative (0.05)")
     s.add_argument("--slip", type=float, default=0.03, help="largest wheel slip, relative (0.03)")
+    s.add_argument("--camera-only", action="store_true",
+                   help="teach from the frames and their stamps alone (no speeds or turn rates, "
+                   "as a camera without odometry): the repeat estimates its pace")
     s.add_argument("--width", type=int, default=640, help="camera width (640)")
     s.add_argument("--height", type=int, default=480, help="camera height (480)")
     s.add_argument("--hfov", type=float, default=60.0, help="horizontal field of view, deg (60)")
@@ -106,6 +109,7 @@ def trial_config(args: argparse.Namespace) -> Any:
             drive=DriveConfig(actuation_noise=args.noise, wheel_slip=args.slip),
             lateral_offset_m=args.lateral, heading_offset_deg=args.yaw,
             criteria=SuccessCriteria(args.goal_tolerance, args.path_tolerance),
+            record_motion=not getattr(args, "camera_only", False),
         )
     except ValueError as exc:
         raise GisthomingError(str(exc)) from None

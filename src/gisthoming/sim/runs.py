@@ -57,6 +57,11 @@ class TrialConfig:
         A repeat stops after this many times the teach run's frames.
     abort_factor : float
         A repeat stops once it is this many path tolerances away from the taught path.
+    record_motion : bool
+        The teach run records the commanded speed and turn rate with each frame (as from
+        odometry or ``cmd_vel``). False: only the frames and their stamps, as a camera without
+        odometry gives; the route then repeats with the pace belief
+        (``repeat.pace_prior``), no curvature feed-forward and no rotation prior.
     """
 
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -67,6 +72,7 @@ class TrialConfig:
     criteria: SuccessCriteria = field(default_factory=SuccessCriteria)
     timeout_factor: float = 2.0
     abort_factor: float = 2.0
+    record_motion: bool = True
 
     def __post_init__(self) -> None:
         for name in ("teach_speed", "timeout_factor", "abort_factor"):
@@ -215,8 +221,11 @@ def teach_run(
         collisions += hit
         t1 = time.perf_counter()
         command = follower.command(pose)
-        teacher.add(image, timestamp=k * dt, forward_speed=command.linear,
-                    turn_rate=command.angular)
+        if tc.record_motion:
+            teacher.add(image, timestamp=k * dt, forward_speed=command.linear,
+                        turn_rate=command.angular)
+        else:
+            teacher.add(image, timestamp=k * dt)
         timing.gisthoming_s += time.perf_counter() - t1
         poses.append(pose.as_array())
         if progress is not None:

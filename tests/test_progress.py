@@ -253,6 +253,25 @@ def test_which_belief_the_repeater_keeps(
     assert not Repeater(moved, repeat=thesis.repeat).uses_motion
 
 
+def test_take_state_across_pace_settings(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """Changing the pace range mid-run (a ROS parameter) keeps the place along the route."""
+    teach_run, _ = synthetic_runs
+    bare = _route(teach_run, motion=False)
+    rep = Repeater(bare)
+    for k in range(25):
+        rep.step(teach_run.frames[k])
+        rep.sent(rep.config.control.forward_speed)
+    wider = Repeater(bare, repeat=RepeatConfig(pace_range=2.0))
+    wider.take_state(rep)
+    assert wider._progress is not None and rep._progress is not None
+    assert wider._progress.joint.shape != rep._progress.joint.shape
+    np.testing.assert_allclose(wider._progress.belief, rep._progress.belief)
+    np.testing.assert_allclose(wider._progress.rate_belief, 1 / wider._progress.rates.size)
+    assert wider.segments == rep.segments
+
+
 def _replay(rep: Repeater, frames: list[np.ndarray], taught: list[int],
             stamps: list[float] | None = None) -> np.ndarray:
     """Replay recorded frames (the recording drove on); return |belief median - taught frame|."""
@@ -277,6 +296,20 @@ def test_pace_belief_keeps_up_with_a_faster_repeat(
     errors = _replay(rep, [teach_run.frames[k] for k in taught], taught)
     assert errors.max() <= 2, errors
     assert rep.pace is not None and rep.pace > 1.1
+    assert not rep.pace_at_limit
+
+
+def test_a_pace_beyond_the_range_is_reported(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """Every other taught frame (pace 2, beyond the default 1.25): the belief sits at its
+    fastest pace, and says so."""
+    teach_run, _ = synthetic_runs
+    rep = Repeater(_route(teach_run, motion=False))
+    taught = list(range(0, 40, 2))
+    _replay(rep, [teach_run.frames[k] for k in taught], taught)
+    assert rep.pace_at_limit and rep.pace is not None and rep.pace > 1.2
+    assert not Repeater(_route(teach_run, motion=True)).pace_at_limit
 
 
 def test_pace_belief_uses_the_stamps(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:

@@ -41,6 +41,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from gisthoming.errors import ConfigError, RouteFileError
+from gisthoming.repeat import Repeater
 from gisthoming.ros2 import cli as ros2_cli
 from gisthoming.ros2.convert import encode_raw
 from gisthoming.ros2.node import GisthomingNode, sensor_qos
@@ -385,10 +386,41 @@ def test_teach_and_save_service_write_a_loadable_route(
     assert ", ".join(map(str, route.segments)) in answer.message
     assert statuses[-1]["segments"] == list(route.segments)
     assert np.isfinite(route.motion.timestamps).all()  # header stamps kept
+    # Nobody drove it by /cmd_vel: a camera-only route, repeated with the pace belief.
+    assert np.isnan(route.motion.forward_speed).all() and Repeater(route).estimates_pace
     # teaching goes on after a save; shutdown writes the longer route
     h.send(frames[-1])
     h.close()
     assert load_route(out).n_frames == len(frames) + 1
+
+
+def test_teach_records_the_teleop_commands_as_the_taught_motion(
+    harness: Callable[..., Harness], tmp_path: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    """Driven by Twists on /cmd_vel while teaching: the route knows its motion, and repeats
+    with the distance driven; without them (the test above) it is camera-only."""
+    out = tmp_path / "driven.route"
+    h = harness({"mode": "teach", "route": str(out)})
+    teleop = h.peer.create_publisher(Twist, "/cmd_vel", 10)
+    wait_for(lambda: teleop.get_subscription_count() >= 1, what="motion subscriber")
+    frames = synthetic_runs[0].frames[:30]
+    for k, image in enumerate(frames):
+        if k >= 5:  # the robot stands for the first frames, then drives
+            msg = Twist()
+            msg.linear.x, msg.angular.z = 0.25, 0.1
+            teleop.publish(msg)
+            wait_for(lambda: h.node._taught_twist is not None, what="Twist received")
+        h.send(image)
+    assert call_save(h).success
+    route = load_route(out)
+    speed, turn = route.motion.forward_speed, route.motion.turn_rate
+    assert np.isfinite(speed).all()
+    np.testing.assert_allclose(speed[:5], 0.0)
+    np.testing.assert_allclose(speed[5:], 0.25)
+    np.testing.assert_allclose(turn[5:], 0.1)
+    rep = Repeater(route)
+    assert rep.uses_motion and not rep.estimates_pace
 
 
 def test_teach_from_compressed_transport(harness: Callable[..., Harness], tmp_path: Path,

@@ -237,7 +237,13 @@ def cmd_repeat(args: argparse.Namespace) -> int:
         "finished": last.finished,
         "finished_at_frame": first_finished,
         "motion_prior": motion,
+        "pace": None if repeater is None or repeater.pace is None else round(repeater.pace, 4),
     }
+    if repeater is not None and repeater.pace_at_limit:
+        print(f"gisthoming: warning: the pace along the route ended at the limit of "
+              f"repeat.pace_range ({repeater.config.repeat.pace_range:g}): the recording moved "
+              "at another pace than the route was taught; widen repeat.pace_range",
+              file=sys.stderr)
     out = sys.stderr if args.jsonl == "-" else sys.stdout
     if args.json_summary:
         print(json.dumps(summary), file=out)

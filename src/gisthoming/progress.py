@@ -156,10 +156,17 @@ class ProgressFilter:
         return np.asarray(self.joint.sum(axis=1), dtype=np.float64)
 
     def set_state(self, other: ProgressFilter) -> None:
-        """Take ``other``'s belief (a filter over the same frames and rates)."""
-        if other.joint.shape != self.joint.shape:
-            raise ValueError("set_state needs a filter over the same frames and rates")
-        self.joint[:] = other.joint
+        """Take ``other``'s belief, a filter over the same frames.
+
+        Over other rates, the belief over the frames is kept and the rates start from their
+        prior.
+        """
+        if other.joint.shape[1] != self.joint.shape[1]:
+            raise ValueError("set_state needs a filter over the same taught frames")
+        if other.joint.shape == self.joint.shape and np.array_equal(other.rates, self.rates):
+            self.joint[:] = other.joint
+        else:
+            self.joint[:] = np.outer(self._rate_prior, other.belief)
 
     def predict(self, travelled: float) -> None:
         """Move the belief ``travelled`` metres along the route (negative: backwards).

@@ -441,6 +441,19 @@ class Repeater:
         """The believed pace, taught frames per nominal step (None without the pace belief)."""
         return self._progress.rate if self._pace and self._progress is not None else None
 
+    @property
+    def pace_at_limit(self) -> bool:
+        """The pace belief holds most of its mass at the slowest or fastest pace it allows.
+
+        The repeat then probably runs at another pace than ``repeat.pace_range`` covers (the
+        robot drives much slower or faster than the route was taught, or the camera runs at
+        another frame rate without stamps); widen the range.
+        """
+        if not self._pace or self._progress is None:
+            return False
+        r = self._progress.rate_belief
+        return bool(r.size > 1 and max(r[0], r[-1]) > 0.5)
+
     def step(
         self,
         image: NDArray[np.generic],

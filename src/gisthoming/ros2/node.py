@@ -5,7 +5,12 @@ Modes (parameter ``mode``):
 * ``teach`` -- subscribes to the camera, feeds every frame to a :class:`~gisthoming.Teacher`;
   the ``std_srvs/srv/Trigger`` service ``~/save`` (and the node's shutdown) writes the route
   atomically to the ``route`` parameter's path and answers with the segment counts and bytes.
-  Teaching goes on after a save; a later save writes the longer route.
+  Teaching goes on after a save; a later save writes the longer route. It also subscribes to
+  the ``geometry_msgs/msg/Twist`` on ``motion_topic`` (``/cmd_vel``: what the teleop drives the
+  robot with) and records with each frame the last command received within ``image_timeout``
+  (zero once commands stop coming), so the route knows how it was driven: its repeat then
+  moves its belief by the distance driven and steers turns with the taught curvature. Without
+  any command the route is camera-only (frames and stamps) and repeats with the pace belief.
 * ``repeat`` -- loads ``route`` and, for every camera frame, publishes a
   ``geometry_msgs/msg/Twist`` on ``/cmd_vel`` (``linear.x`` = forward speed, ``angular.z`` =
   steering, positive = left, REP 103) and a status on ``/gisthoming/status``.
@@ -160,6 +165,7 @@ class GisthomingNode(Node):
         self.processing_ms: list[float] = []
         self._segments: list[int] = []
         self._lost = self._finished = self._timed_out = False
+        self._pace_limit_frames = 0
         self._last_accepted = time.monotonic()
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, 10)
         if route is not None:
@@ -167,6 +173,11 @@ class GisthomingNode(Node):
         else:
             self.teacher = Teacher(self.config)
             self._segments = [0] * self.config.teach.n_paths
+            self._taught_twist: tuple[float, float, float] | None = None  # linear, angular, t
+            self._motion_topic = str(self._param("motion_topic"))
+            if self._motion_topic:
+                self.motion_sub = self.create_subscription(
+                    Twist, self._motion_topic, self._on_twist, 10)
             self.save_srv = self.create_service(Trigger, "~/save", self._on_save)
         self._subscribe()
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -351,13 +362,28 @@ class GisthomingNode(Node):
         ms = (time.perf_counter() - t0) * 1000.0
         self._note(ms)
         self._log_transitions(result, lost)
+        self._check_pace()
         status = repeat_status(result, lost=lost, twist=(twist.linear.x, twist.angular.z))
         status.update(stamp=stamp, processing_ms=round(ms, 3), dropped=self.dropped)
         self.status_pub.publish(String(data=json.dumps(status)))
 
+    def _on_twist(self, msg: Any) -> None:
+        linear, angular = float(msg.linear.x), float(msg.angular.z)
+        if math.isfinite(linear) and math.isfinite(angular):
+            self._taught_twist = (linear, angular, time.monotonic())
+
     def _teach_frame(self, image: ImageArray, stamp: float | None, t0: float) -> None:
         assert self.teacher is not None
-        step = self.teacher.add(image, timestamp=stamp)
+        # The last fresh command, or 0 while none comes but something publishes them (the
+        # teleop is up, the robot stands); nothing known without any publisher.
+        speed = turn = None
+        if self._taught_twist is not None:
+            linear, angular, at = self._taught_twist
+            fresh = time.monotonic() - at <= self.image_timeout
+            speed, turn = (linear, angular) if fresh else (0.0, 0.0)
+        elif self._motion_topic and self.count_publishers(self._motion_topic) > 0:
+            speed, turn = 0.0, 0.0
+        step = self.teacher.add(image, timestamp=stamp, forward_speed=speed, turn_rate=turn)
         self._segments = [s + int(f) for s, f in zip(self._segments, step.new_segment, strict=True)]
         ms = (time.perf_counter() - t0) * 1000.0
         self._note(ms)
@@ -385,6 +411,19 @@ class GisthomingNode(Node):
             else:
                 log.info(f"found the route again (confidence {result.confidence:.2f})")
         self._finished, self._lost = result.finished, lost
+
+    def _check_pace(self) -> None:
+        """Warn once when the pace belief has sat at the end of its range for 50 frames."""
+        assert self.repeater is not None
+        self._pace_limit_frames = (self._pace_limit_frames + 1 if self.repeater.pace_at_limit
+                                   else 0)
+        if self._pace_limit_frames == 50:
+            r = self.repeater.config.repeat.pace_range
+            self.get_logger().warning(
+                f"the pace along the route stays at the limit of repeat.pace_range ({r:g}; "
+                f"believed {self.repeater.pace:.2f}x): the robot drives at another pace than "
+                "the route was taught; widen repeat.pace_range"
+            )
 
     def _on_watchdog(self) -> None:
         silent = time.monotonic() - self._last_accepted

@@ -33,6 +33,9 @@ NODE_PARAMETERS: dict[str, tuple[Any, str]] = {
     "min_confidence": (0.2, "below this confidence the robot is lost and stops (0..1)"),
     "image_timeout": (0.5, "seconds without a fresh image before a zero Twist; older frames "
                            "(header stamp vs node clock) are dropped"),
+    "motion_topic": ("/cmd_vel", "teach mode: the geometry_msgs/Twist the robot is driven by "
+                                 "(teleop); linear.x and angular.z are recorded with each frame "
+                                 "as the taught motion ('' = none: a camera-only route)"),
 }  # fmt: skip
 
 

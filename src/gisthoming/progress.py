@@ -17,10 +17,10 @@ frame. Pure numpy; no I/O.
 Where the distance driven is not known, only that the robot keeps a roughly steady pace (a route
 taught from a video or an image folder, one unit of distance per taught frame), the filter can
 also estimate the pace: it then keeps the belief jointly over the taught frames and a set of
-*rates* (how many units one repeat frame moves for each nominal unit), lets the rate drift
-slowly, and the views pick the rate as they pick the place. This is sequence matching in the
-manner of SeqSLAM (Milford and Wyeth 2012), which searches straight lines of several speeds
-through a difference matrix, done causally and recursively.
+*rates* (how many units one repeat frame moves for each nominal unit), lets a small part of
+the belief take a new rate at each step, and the views pick the rate as they pick the place.
+This is sequence matching in the manner of SeqSLAM (Milford and Wyeth 2012), which searches
+straight lines of several speeds through a difference matrix, done causally and recursively.
 """
 
 from __future__ import annotations
@@ -246,7 +246,6 @@ class ProgressFilter:
         total = float(self.joint.sum())
         if total > 0 and math.isfinite(total):
             self.joint /= total
-
 
 
 #: Spacing of the pace hypotheses of :func:`pace_filter`, in log pace (about 4 %).

@@ -71,6 +71,10 @@ def test_a_route_taught_by_the_camera_alone_repeats_with_its_pace(
     route = taught.route
     assert np.isnan(route.motion.forward_speed).all()
     assert np.isfinite(route.motion.timestamps).all()
+    # How it turned, estimated from the views (teach.visual_rotation): the follower's small
+    # steering corrections, a few degrees per second.
+    rate = route.motion.turn_rate
+    assert np.isfinite(rate).mean() > 0.9 and np.nanmax(np.abs(rate)) < 0.5
     trial = repeat_trial(sim, taught, tc, index=0, seed=0)
     assert trial.score.success, trial.score.reason
     assert trial.score.goal_error_m < 0.5

@@ -230,3 +230,45 @@ def test_teach_step_flags(synthetic_scenes: list[np.ndarray]) -> None:
     np.testing.assert_array_equal(route.motion.timestamps[:2], [1.0, 2.0])
     assert np.isnan(route.motion.timestamps[2])
     assert route.motion.known
+
+
+# --- visual turn rate (teach.visual_rotation) -------------------------------------------------
+
+
+def test_visual_turn_rate_follows_the_camera_yaw(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """Frames with stamps but no turn rates: each frame's turn rate is estimated from how far
+    its view moved in the next frame, and follows the camera's true yaw rate (the synthetic
+    repeat run sways +-8 degrees)."""
+    _, run = synthetic_runs
+    dt = 0.1
+    teacher = Teacher()
+    for k, frame in enumerate(run.frames):
+        teacher.add(frame, timestamp=k * dt)
+    rate = teacher.finish().motion.turn_rate
+    true = np.diff(run.yaw) / dt  # frame k's rate acts until frame k + 1
+    est = rate[:-1]
+    ok = np.isfinite(est)
+    assert ok.mean() > 0.9 and np.isnan(rate[-1])
+    assert np.corrcoef(est[ok], true[ok])[0, 1] > 0.9
+    big = ok & (np.abs(true) > 0.2)
+    assert (np.sign(est[big]) == np.sign(true[big])).all()
+
+
+@pytest.mark.parametrize("how", ["given", "no stamps", "thesis"])
+def test_visual_turn_rate_only_where_nothing_better_is_known(
+    how: str, synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    _, run = synthetic_runs
+    teacher = Teacher(Config().thesis() if how == "thesis" else None)
+    for k, frame in enumerate(run.frames[:20]):
+        if how == "given":
+            teacher.add(frame, timestamp=0.1 * k, forward_speed=0.3, turn_rate=0.05)
+        else:
+            teacher.add(frame, timestamp=None if how == "no stamps" else 0.1 * k)
+    rate = teacher.finish().motion.turn_rate
+    if how == "given":
+        np.testing.assert_allclose(rate, 0.05)
+    else:
+        assert np.isnan(rate).all()

@@ -146,6 +146,11 @@ class TeachConfig:
     on the Stromovka pairs (full and cropped views) differ by no more than a few pairs; the
     cost grows with the columns. The templates are stored like the keyframes, which more than
     doubles the route size (about 6 KB -> 14 KB per segment in float16).
+
+    ``visual_rotation`` (improvement; False = the thesis): where the teach run gives no turn
+    rates but its frames carry timestamps (a camera without odometry), each frame's turn rate
+    is estimated from how far the previous frame's centre view moved sideways
+    (:meth:`gisthoming.teach.Teacher.add`), so the repeat keeps its rotation prior in turns.
     """
 
     window: tuple[int, int] = (300, 200)
@@ -154,6 +159,7 @@ class TeachConfig:
     n_components: int = 2
     storage: StorageDtype = "float16"
     heading_columns: int = 20
+    visual_rotation: bool = True
 
     def heading_size(self, gist: GistConfig) -> int:
         """Length of one heading template (0 when ``heading_columns`` is 0)."""
@@ -462,6 +468,7 @@ class Config:
 
 THESIS_SETTINGS: dict[str, Any] = {
     "teach.heading_columns": 0,
+    "teach.visual_rotation": False,
     "repeat.localize_at": "path",
     "repeat.refine_heading": False,
     "repeat.recover": False,

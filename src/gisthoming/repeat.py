@@ -236,12 +236,15 @@ def fuse_headings(
 MIN_TAUGHT_SPEED = 0.02  # m/s: slower taught frames give no curvature (turning on the spot)
 
 
-def segment_curvature(route: Route, p: int) -> NDArray[np.float64]:
+def segment_curvature(route: Route, p: int, assumed_speed: float | None = None
+                      ) -> NDArray[np.float64]:
     """Mean taught curvature (1/m, positive = left) of each segment of path ``p``.
 
     From the route's recorded motion: ``turn_rate / forward_speed`` over the segment's frames
     (frames slower than ``MIN_TAUGHT_SPEED`` or without recorded motion are left out); 0 for a
     segment with no usable frame, so a route without motion steers on the heading alone.
+    ``assumed_speed`` (m/s) stands in for a speed the route did not record where it knows the
+    turn rate (a camera-only route with visual turn rates, ``teach.visual_rotation``).
 
     Returns
     -------
@@ -249,6 +252,8 @@ def segment_curvature(route: Route, p: int) -> NDArray[np.float64]:
     """
     motion, path = route.motion, route.paths[p]
     speed = np.asarray(motion.forward_speed, dtype=np.float64)
+    if assumed_speed is not None:
+        speed = np.where(np.isfinite(speed), speed, float(assumed_speed))
     ok = np.isfinite(speed) & np.isfinite(motion.turn_rate) & (np.abs(speed) >= MIN_TAUGHT_SPEED)
     per_frame = np.where(ok, np.asarray(motion.turn_rate) / np.where(ok, speed, 1.0), 0.0)
     bounds = np.append(path.start_frames, route.n_frames)
@@ -338,7 +343,11 @@ class Repeater:
         span = self.config.repeat.window_behind + self.config.repeat.window_ahead + 1
         per_segment = float(np.median([route.n_frames / p.n_segments for p in route.paths]))
         self._recover_tolerance = max(1.0, span * per_segment)
-        self._curvature = [segment_curvature(route, p) for p in range(route.n_paths)]
+        # A route that knows its turns but not its speeds (visual turn rates) is assumed to be
+        # repeated at the speed it was taught, as the pace belief assumes.
+        assumed = (self.config.control.forward_speed
+                   if np.isnan(route.motion.forward_speed).all() else None)
+        self._curvature = [segment_curvature(route, p, assumed) for p in range(route.n_paths)]
         px_per_rad = cfg.image.width / math.radians(self.config.control.hfov_deg)
         self._yaw_px = [segment_yaw(route, p) * px_per_rad for p in range(route.n_paths)]
         # The shared belief over the taught frames (repeat.motion_prior), for routes that
@@ -681,8 +690,15 @@ class Repeater:
         # appears further left). Zero without recorded motion.
         centres = np.full(hi - lo, float(left))
         if rcfg.rotation_prior:
+            # Only within the local window around i: the fused heading was measured against
+            # segment i's keyframe, so the taught rotation from i says where a nearby candidate
+            # should appear; for a far candidate (where the belief also holds mass, e.g. from
+            # an unknown start) the robot is not near i if that candidate is right.
             yaw = self._yaw_px[p]
-            centres -= yaw[lo:hi] - yaw[i]
+            near_lo, near_hi = local_window(path, i, rcfg.window_behind, rcfg.window_ahead)
+            seg = np.arange(lo, hi)
+            near = (seg >= near_lo) & (seg < near_hi)
+            centres -= np.where(near, yaw[lo:hi] - yaw[i], 0.0)
         first, last = int(w.search_lefts[0]), int(w.search_lefts[-1])
         centres = np.clip(np.round(centres), first, last).astype(np.int64)
         lefts = np.arange(max(first, int(centres.min()) - r), min(last, int(centres.max()) + r) + 1)

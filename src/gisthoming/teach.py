@@ -37,7 +37,7 @@ from gisthoming.config import Config
 from gisthoming.eigensegment import fit_eigensegment
 from gisthoming.errors import RouteError
 from gisthoming.gist import GistExtractor, GistMaps
-from gisthoming.heading import Window, path_windows
+from gisthoming.heading import Window, path_windows, search_headings
 from gisthoming.preprocess import working_image
 from gisthoming.route import PathModel, Route, TaughtMotion
 
@@ -151,6 +151,16 @@ class Teacher:
         self._input_size: tuple[int, int] | None = None
         self._sizes_differ = 0
         self._motion: list[tuple[float, float, float]] = []
+        # Visual turn rate (teach.visual_rotation): the previous frame's centre-window
+        # heading template and stamp, while no turn rate has been given.
+        self._visual: tuple[NDArray[np.float32], float] | None = None
+        self._rates_given = False
+        centre = self.windows[len(self.windows) // 2]
+        self._rotation_window = Window(
+            centre.left, centre.width,
+            np.arange(max(0, centre.left - VISUAL_ROTATION_PX),
+                      min(self.config.image.width - centre.width,
+                          centre.left + VISUAL_ROTATION_PX) + 1, dtype=np.int64))
 
     @property
     def n_frames(self) -> int:
@@ -187,8 +197,41 @@ class Teacher:
             p.add(maps.descriptor(p.window.left, width), maps, self._n) for p in self._paths
         )
         self._motion.append((_nan(timestamp), _nan(forward_speed), _nan(turn_rate)))
+        self._rates_given |= turn_rate is not None
+        if self.config.teach.visual_rotation and not self._rates_given:
+            self._visual_turn_rate(maps, timestamp)
         self._n += 1
         return TeachStep(self._n - 1, flags, False)
+
+    def _visual_turn_rate(self, maps: GistMaps, timestamp: float | None) -> None:
+        """Estimate the previous frame's turn rate from how far its view moved sideways.
+
+        The previous frame's centre-window heading template is searched within
+        ``VISUAL_ROTATION_PX`` of its place in this frame (normalised similarity); content
+        moving right means the camera turned left. The shift over the time between the stamps
+        becomes the previous frame's turn rate (rad/s, left > 0), so that a route taught without
+        odometry still knows how it turned (the rotation prior, see
+        :func:`gisthoming.repeat.segment_yaw`). Parallax of near objects counts as rotation.
+        """
+        cols = self.config.teach.heading_columns or self.config.gist.grid[0]
+        w = self._rotation_window
+        template = maps.descriptor(w.left, w.width, cols)
+        previous, self._visual = self._visual, None
+        if timestamp is None or not np.isfinite(timestamp):
+            return
+        self._visual = (template, float(timestamp))
+        if previous is None:
+            return
+        dt = float(timestamp) - previous[1]
+        if dt <= 0:
+            return
+        search = search_headings(maps, [previous[0]], [w], similarity="normalized",
+                                 columns=cols)[0]
+        if search.weight <= 0 or search.at_edge:
+            return
+        px_per_rad = self.config.image.width / math.radians(self.config.control.hfov_deg)
+        t, v, _ = self._motion[-2]
+        self._motion[-2] = (t, v, search.offset / px_per_rad / dt)
 
     def finish(self, metadata: dict[str, Any] | None = None) -> Route:
         """Close the last segments and return the route.
@@ -222,6 +265,11 @@ class Teacher:
             motion=TaughtMotion(motion[:, 0].copy(), motion[:, 1].copy(), motion[:, 2].copy()),
             metadata=meta,
         )
+
+
+#: How far (working px) a view may move sideways between consecutive frames for the visual turn
+#: rate (60 px is 6 degrees at the default 600 px and 60 degrees).
+VISUAL_ROTATION_PX = 60
 
 
 def teach(frames: Iterable[NDArray[np.generic]], config: Config | None = None) -> Route:

@@ -272,3 +272,22 @@ def test_visual_turn_rate_only_where_nothing_better_is_known(
         np.testing.assert_allclose(rate, 0.05)
     else:
         assert np.isnan(rate).all()
+
+
+def test_visual_turn_rates_give_the_repeat_its_turns(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """With visual turn rates and no speeds, the curvature feed-forward assumes the route is
+    repeated at the speed it was taught; without an assumed speed there is none."""
+    from gisthoming.repeat import Repeater, segment_curvature
+
+    _, run = synthetic_runs
+    teacher = Teacher()
+    for k, frame in enumerate(run.frames):
+        teacher.add(frame, timestamp=0.1 * k)
+    route = teacher.finish()
+    assert not segment_curvature(route, 1).any()
+    curvature = segment_curvature(route, 1, assumed_speed=0.3)
+    assert np.abs(curvature).max() > 0.1
+    rep = Repeater(route)
+    np.testing.assert_allclose(rep._curvature[1], curvature)

@@ -338,6 +338,7 @@ def test_parameters_at_start_and_at_run_time(harness: Callable[..., Harness],
     ({"mode": "teach", "image_timeout": 0}, ConfigError, "image_timeout must be > 0"),
     ({"mode": "teach", "min_confidence": "high"}, ConfigError, "min_confidence must be a number"),
     ({"mode": "teach", "image_topic": 7}, ConfigError, "image_topic must be a string"),
+    ({"mode": "teach", "motion_topic": "5cmd"}, ConfigError, "motion_topic: '5cmd' is not"),
 ])  # fmt: skip
 def test_bad_parameters_are_refused(ros_env: int, tmp_path: Path, params: dict[str, Any],
                                     error: type[Exception], match: str) -> None:  # fmt: skip

@@ -70,6 +70,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -79,6 +80,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 from rclpy.time import Time
+from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -101,7 +103,8 @@ from gisthoming.teach import Teacher
 
 STATUS_TOPIC = "/gisthoming/status"
 CMD_VEL_TOPIC = "/cmd_vel"
-_FIXED_AT_START = ("mode", "route", "image_topic", "image_transport", "image_reliability")
+_FIXED_AT_START = ("mode", "route", "image_topic", "image_transport", "image_reliability",
+                   "motion_topic")
 
 
 def sensor_qos(*, reliable: bool = False) -> QoSProfile:
@@ -176,6 +179,12 @@ class GisthomingNode(Node):
             self._taught_twist: tuple[float, float, float] | None = None  # linear, angular, t
             self._motion_topic = str(self._param("motion_topic"))
             if self._motion_topic:
+                try:
+                    validate_topic_name(self._motion_topic)
+                except InvalidTopicNameException:
+                    raise ConfigError(
+                        f"parameter motion_topic: {self._motion_topic!r} is not a valid topic "
+                        "name ('' for none)") from None
                 self.motion_sub = self.create_subscription(
                     Twist, self._motion_topic, self._on_twist, 10)
             self.save_srv = self.create_service(Trigger, "~/save", self._on_save)

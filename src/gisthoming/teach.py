@@ -213,13 +213,12 @@ class Teacher:
         odometry still knows how it turned (the rotation prior, see
         :func:`gisthoming.repeat.segment_yaw`). Parallax of near objects counts as rotation.
         """
-        cols = self.config.teach.heading_columns or self.config.gist.grid[0]
-        w = self._rotation_window
-        template = maps.descriptor(w.left, w.width, cols)
         previous, self._visual = self._visual, None
         if timestamp is None or not np.isfinite(timestamp):
-            return
-        self._visual = (template, float(timestamp))
+            return  # frames without stamps: no rate, and no template worth computing
+        cols = self.config.teach.heading_columns or self.config.gist.grid[0]
+        w = self._rotation_window
+        self._visual = (maps.descriptor(w.left, w.width, cols), float(timestamp))
         if previous is None:
             return
         dt = float(timestamp) - previous[1]

@@ -153,6 +153,36 @@ def test_command_on_tiny_folders(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert "tolerance 50.0 px" in text and "STAR+GRIEF 5.0 %" in text
 
 
+def test_config_sets_what_the_gisthoming_methods_start_from(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ref, qry, offsets = _write_pairs(tmp_path, [0, 6, -6])
+    args = ["--reference", str(ref), "--query", str(qry), "--offsets", str(offsets), "-q"]
+    cfg = tmp_path / "keyframe.json"
+    cfg.write_text(json.dumps({"teach": {"heading_columns": 0}}))
+    runs = {}
+    for name, extra in (("default", []), ("keyframe", ["--config", str(cfg)])):
+        out = tmp_path / f"{name}.json"
+        assert main([*args, *extra, "--output", str(out)]) == 0
+        capsys.readouterr()
+        runs[name] = json.loads(out.read_text())
+    default, keyframe = runs["default"], runs["keyframe"]
+    assert default["settings"]["config"]["teach"]["heading_columns"] == 20
+    assert keyframe["settings"]["config"]["teach"]["heading_columns"] == 0
+    # Without heading templates the default method searches with the keyframes, as the
+    # gisthoming-keyframe variant of the default run does.
+    np.testing.assert_allclose(
+        keyframe["estimates_px"]["gisthoming"], default["estimates_px"]["gisthoming-keyframe"]
+    )
+    assert keyframe["estimates_px"]["gisthoming"] != default["estimates_px"]["gisthoming"]
+    assert keyframe["estimates_px"]["orb-histogram"] == default["estimates_px"]["orb-histogram"]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"repeat": {"fusion": "vote"}}))
+    assert main([*args, "--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gisthoming: error: ") and "repeat.fusion" in err
+
+
 def test_command_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ref, qry, offsets = _write_pairs(tmp_path, [0, 3])
 

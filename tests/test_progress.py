@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from gisthoming.config import Config, RepeatConfig
+from gisthoming.errors import ConfigError
 from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
 from gisthoming.repeat import Repeater
 from gisthoming.synthetic import SyntheticRun
@@ -96,6 +97,33 @@ def test_reset_and_support() -> None:
         ProgressFilter(np.array([0.0, 1.0, 0.5]), 0.1)
     with pytest.raises(ValueError):
         ProgressFilter(np.arange(3.0), -0.1)
+
+
+def test_window_median_answers_from_the_most_probable_mode() -> None:
+    f = _filter()  # 100 frames
+    belief = np.zeros(len(f))
+    belief[10:14] = 0.12  # 0.48 of the mass around frame 11.5
+    belief[20:70] = 0.002  # 0.1 spread thinly between the modes
+    belief[70:74] = 0.105  # 0.42 around 71.5
+    f.joint[:] = belief[None, :] / f.joint.shape[0]
+    starts = np.arange(0, 100, 2)  # two-frame bins
+    assert 20 <= f.median < 70  # between the modes, where the belief is thin
+    assert f.window_median(starts, 3) in (11, 12)
+    belief[10:14], belief[70:74] = 0.105, 0.12  # the other mode is now the heavier
+    f.joint[:] = belief[None, :] / f.joint.shape[0]
+    assert f.window_median(starts, 3) in (71, 72)
+
+
+def test_window_median_is_the_median_of_a_compact_belief() -> None:
+    f = _filter()
+    f.reset((40, 47))
+    f.predict(3.0)
+    starts = np.arange(0, 100, 5)
+    assert f.window_median(starts, 6) == f.median
+    assert f.window_median(np.array([0]), 1) == f.median  # one bin: the whole route
+    # A window narrower than the belief: the median of its heaviest part, inside the support.
+    a, b = f.support()
+    assert a <= f.window_median(np.arange(100), 1) < b
 
 
 # --- in the Repeater ---------------------------------------------------------------------------
@@ -338,6 +366,33 @@ def test_pace_belief_finds_the_place_from_anywhere(
     taught = list(range(30, 60))
     errors = _replay(rep, [teach_run.frames[k] for k in taught], taught)
     assert errors[10:].max() <= 2, errors
+
+
+def test_progress_estimate_median_is_kept_as_an_option(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """Each path answers with the segment of the frame the chosen estimate gives."""
+    teach_run, _ = synthetic_runs
+    route = _route(teach_run, motion=False)
+    centre = route.paths[len(route.paths) // 2]
+    for estimate in ("window_median", "median"):
+        rep = Repeater(route, repeat=RepeatConfig(progress_estimate=estimate))
+        rep.reset(anywhere=True)
+        filt = rep._progress
+        assert filt is not None
+        differ = 0
+        for j, k in enumerate(range(30, 60)):
+            result = rep.step(teach_run.frames[k], travelled=0.0 if j == 0 else 1.0)
+            window = filt.window_median(centre.start_frames, 6)
+            frame = window if estimate == "window_median" else filt.median
+            seg = int(np.searchsorted(centre.start_frames, frame, side="right") - 1)
+            assert result.paths[len(result.paths) // 2].segment == seg
+            differ += window != filt.median
+            if j >= 10:
+                assert abs(frame - k) <= 2
+        assert differ > 0  # from anywhere, the belief had several modes at first
+    with pytest.raises(ConfigError, match="progress_estimate"):
+        RepeatConfig(progress_estimate="mode").validate()  # type: ignore[arg-type]
 
 
 def test_commanded_speed_and_stamps_move_the_belief(

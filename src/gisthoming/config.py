@@ -34,6 +34,7 @@ FusionRule = Literal["combined", "weighted_mean", "weighted_median", "centre"]
 HeadingSimilarity = Literal["normalized", "cosine"]
 HeadingTemplate = Literal["fine", "keyframe"]
 FinishRule = Literal["all", "majority", "any"]
+ProgressEstimate = Literal["window_median", "median"]
 StorageDtype = Literal["float32", "float16", "q8"]
 GistMode = Literal["fast", "exact"]
 
@@ -285,6 +286,12 @@ class RepeatConfig:
     1.25; it assumes the route is repeated at about the taught pace, so a repeat at another
     frame rate or speed (without timestamps in the route and frames) needs a wider
     ``pace_range`` or ``pace_prior=False``.
+    ``progress_estimate`` is where along the route the belief answers:
+    ``"window_median"`` the median within the local window (``window_behind + window_ahead +
+    1`` segments of the centre path) that holds the most belief, which is the plain median
+    whenever the belief fits in one window, and the most probable place where it has
+    several modes (from an unknown start); ``"median"`` the median of the whole belief, which
+    can fall between two modes where the belief holds nothing.
     ``recover`` lets a path whose place along the route disagrees with another path's also
     score the segments around that other place, and move there if they explain its view
     better (see :meth:`gisthoming.repeat.Repeater._recover`); False = the thesis's
@@ -309,6 +316,7 @@ class RepeatConfig:
     pace_prior: bool = True
     pace_range: float = 1.25
     pace_change: float = 0.05
+    progress_estimate: ProgressEstimate = "window_median"
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -355,6 +363,11 @@ class RepeatConfig:
         if not isinstance(self.rotation_prior, bool):
             raise ConfigError(
                 f"repeat.rotation_prior must be true or false, got {self.rotation_prior}"
+            )
+        if self.progress_estimate not in ("window_median", "median"):
+            raise ConfigError(
+                "repeat.progress_estimate must be window_median or median, got "
+                f"{self.progress_estimate!r}"
             )
 
 

@@ -231,6 +231,41 @@ class ProgressFilter:
         """The frame at which the belief's cumulative mass reaches one half."""
         return min(int(np.searchsorted(np.cumsum(self.belief), 0.5, side="left")), len(self) - 1)
 
+    def window_median(self, starts: NDArray[np.integer], span: int) -> int:
+        """The median within the ``span`` consecutive bins that hold the most belief.
+
+        A belief with several modes (from an unknown start, before the views have told the
+        places apart) has its median between them, where it holds no mass; this answers
+        from the most probable one instead. Where the belief's :meth:`support` fits in that
+        window (a single compact mode, as while tracking) the answer is :attr:`median`.
+
+        Parameters
+        ----------
+        starts : ndarray of int, shape (S,)
+            First frame of each bin (e.g. the segments of a path), increasing, ``starts[0]``
+            = 0; bin s covers frames ``starts[s] .. starts[s + 1] - 1``, the last one to the
+            end.
+        span : int
+            Number of consecutive bins in a window (>= 1).
+
+        Returns
+        -------
+        int
+            A frame index in ``[0, len(self))``.
+        """
+        n = len(self)
+        edges = np.append(np.clip(np.asarray(starts, dtype=np.int64), 0, n), n)
+        c = np.concatenate([[0.0], np.cumsum(self.belief)])
+        k = max(1, min(int(span), edges.size - 1))
+        mass = c[edges[k:]] - c[edges[:-k]]  # window of bins s .. s + k - 1
+        s = int(np.argmax(mass))
+        lo, hi = int(edges[s]), int(edges[s + k])
+        a, b = self.support()
+        if (lo <= a and b <= hi) or hi <= lo:
+            return self.median
+        half = c[lo] + 0.5 * (c[hi] - c[lo])
+        return min(max(int(np.searchsorted(c, half, side="left")) - 1, lo), hi - 1)
+
     @property
     def spread_m(self) -> float:
         """Standard deviation of the belief, in metres of taught distance."""

@@ -631,7 +631,8 @@ class Repeater:
         is the spread of views within a segment, and a view that no candidate explains well
         (other light, an obstacle) tells them apart less surely. The belief is weighed by the
         mean over paths of the log-likelihood of the segment each taught frame lies in; each
-        path answers with the segment holding the belief's median frame.
+        path answers with the segment holding the belief's median frame (within the most
+        probable local window, ``repeat.progress_estimate``).
         """
         filt = self._progress
         assert filt is not None
@@ -656,7 +657,11 @@ class Repeater:
             ll += np.where(inside, path_ll[np.clip(seg_of - lo, 0, hi - lo - 1)], path_ll.min())
             spans.append(loc)
         filt.update(ll / len(self.route.paths), a)
-        median = filt.median
+        if rcfg.progress_estimate == "window_median":
+            bins = self.route.paths[len(self.route.paths) // 2].start_frames
+            median = filt.window_median(bins, rcfg.window_behind + rcfg.window_ahead + 1)
+        else:
+            median = filt.median
         out = []
         for path, loc in zip(self.route.paths, spans, strict=True):
             seg = int(np.searchsorted(path.start_frames, median, side="right") - 1)

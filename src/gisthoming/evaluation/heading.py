@@ -306,6 +306,7 @@ def evaluate_heading(
     *,
     tolerance_px: float | None = None,
     offsets_source: str = "offsets",
+    config: Config | None = None,
     progress: bool = False,
 ) -> HeadingEvaluation:
     """Estimate the offset of every pair with every method.
@@ -320,6 +321,9 @@ def evaluate_heading(
         Default :func:`default_tolerance` of the image width.
     offsets_source : str
         Where the labels came from (for the report).
+    config : Config, optional
+        What every gisthoming method starts from (default ``Config()``): the route is taught
+        and repeated with it, and the variants change only what they name.
     progress : bool
         Show a progress bar over the pairs on stderr.
 
@@ -359,7 +363,7 @@ def evaluate_heading(
     else:
         tol = float(tolerance_px)
 
-    cfg = Config()
+    cfg = Config() if config is None else config
     cosine = dataclasses.replace(
         cfg.repeat, heading_template="keyframe", heading_similarity="cosine",
         fusion="weighted_mean",
@@ -401,12 +405,16 @@ def evaluate_heading(
             raise GisthomingError(f"reference image {reference.names[i]}: {exc}") from exc
         working, crop = working_image(qry, cfg.image)
         maps = extractor.maps(working)
-        res = Repeater(route).step_maps(maps, crop, image_width=width)
+        res = Repeater(route, repeat=cfg.repeat, control=cfg.control).step_maps(
+            maps, crop, image_width=width
+        )
         est[DEFAULT_METHOD].append(res.heading_px)
         for p, path in enumerate(res.paths):
             est[f"gisthoming-path{p}"].append(path.offset_px)
         for name, rcfg in variants.items():
-            r = Repeater(route, repeat=rcfg).step_maps(maps, crop, image_width=width)
+            r = Repeater(route, repeat=rcfg, control=cfg.control).step_maps(
+                maps, crop, image_width=width
+            )
             est[name].append(r.heading_px)
         t1 = time.perf_counter()
         est["orb-histogram"].append(hb.orb_histogram_offset(ref, qry))
@@ -431,8 +439,9 @@ def evaluate_heading(
         "offset_convention": "content at column u of the reference appears near column "
         "u + offset of the query (full-resolution pixels)",
         "gisthoming": {
-            "route": "one-frame route taught from the reference image, default Config",
-            DEFAULT_METHOD: "Repeater(route).step(query).heading_px, default repeat config "
+            "route": "one-frame route taught from the reference image with the settings' "
+            "config" + (" (default Config)" if config is None else " (given)"),
+            DEFAULT_METHOD: "Repeater(route).step(query).heading_px, the config's repeat settings "
             f"(heading_template={cfg.repeat.heading_template}, "
             f"heading_similarity={cfg.repeat.heading_similarity}, fusion={cfg.repeat.fusion}, "
             f"localize_at={cfg.repeat.localize_at}, "

@@ -3,7 +3,8 @@
 ::
 
     gisthoming evaluate heading --reference DIR --query DIR --offsets FILE
-        [--tolerance PX] [--json] [--plot FILE.png] [--output RESULTS.json] [-q]
+        [--tolerance PX] [--config FILE.json] [--json] [--plot FILE.png]
+        [--output RESULTS.json] [-q]
 
 Argument parsing stays here; :func:`~gisthoming.evaluation.heading.evaluate_heading` does the
 work. User errors raise :class:`~gisthoming.errors.GisthomingError` (one line).
@@ -78,6 +79,12 @@ def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
         metavar="RESULTS.json",
         help="write settings, per-pair estimates and the summary as JSON",
     )
+    p.add_argument(
+        "--config",
+        metavar="FILE.json",
+        help="gisthoming configuration sections the gisthoming methods start from, as for "
+        "'gisthoming teach --config' (e.g. {\"teach\": {\"heading_columns\": 40}})",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_heading)
     return p
@@ -85,8 +92,11 @@ def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
 
 def cmd_heading(args: argparse.Namespace) -> int:
     """Run ``evaluate heading`` from parsed arguments; return the exit status."""
+    from gisthoming.cli import _config_from_args
     from gisthoming.evaluation.heading import evaluate_heading, load_offsets, plot_heading
     from gisthoming.evaluation.localization import load_frames
+
+    config = _config_from_args(argparse.Namespace(config=args.config))
 
     if args.tolerance is not None and not args.tolerance > 0:
         raise GisthomingError(
@@ -116,6 +126,7 @@ def cmd_heading(args: argparse.Namespace) -> int:
         labels,
         tolerance_px=args.tolerance,
         offsets_source=str(args.offsets),
+        config=config,
         progress=show,
     )
     if output is not None:

@@ -29,6 +29,7 @@ from gisthoming.evaluation.metrics import (
     recall_at_1,
     segment_middle_frames,
     segment_stats,
+    select_methods,
 )
 from gisthoming.synthetic import SyntheticRun
 
@@ -68,6 +69,18 @@ def test_segment_helpers() -> None:
 
 
 # --- ground truth ----------------------------------------------------------------------------
+
+
+def test_select_methods() -> None:
+    known = ["a", "b-1", "c"]
+    assert select_methods(None, known) == known
+    assert select_methods([], known) == known
+    assert select_methods(["c,a", "a"], known) == ["a", "c"]  # table order, once each
+    assert select_methods([" b-1 "], known) == ["b-1"]
+    with pytest.raises(ValueError, match="unknown method d, e; choose from a, b-1, c"):
+        select_methods(["e", "a,d"], known)
+    with pytest.raises(ValueError, match="no method named"):
+        select_methods([","], known)
 
 
 def _csv(tmp_path: Path, text: str) -> Path:
@@ -261,6 +274,7 @@ def test_same_ground_truth_and_table(
         ("gt_beyond", "line 2: query frame 999 does not exist"),
         ("tolerance_without_same", "--tolerance is only used"),
         ("bad_config", "repeat.pace_range must be in [1, 10]"),
+        ("bad_method", "--method: unknown method sift; choose from gisthoming, "),
     ],
 )
 def test_command_user_errors_are_one_line_exit_2(
@@ -283,6 +297,8 @@ def test_command_user_errors_are_one_line_exit_2(
         bad = tmp_path / "bad.json"
         bad.write_text('{"repeat": {"pace_range": 0.5}}', encoding="utf-8")
         extra = ["--config", str(bad)]
+    elif case == "bad_method":
+        extra = ["--method", "gisthoming,sift"]
     else:
         extra = ["--tolerance", "2"]
     rc = main(["localization", "--reference", args["ref"], "--query", args["query"],
@@ -313,6 +329,38 @@ def test_config_sets_what_every_method_starts_from(
     assert answers["gisthoming"]["tracking"] == answers["eigensegment-k2"]["tracking"]
     default = synthetic_json[1]["answers"]
     assert default["gisthoming"]["tracking"] != answers["gisthoming"]["tracking"]
+
+
+def test_method_runs_and_reports_only_the_chosen_methods(
+    synthetic_dataset: tuple[Path, Path, Path], synthetic_json: tuple[dict[str, Any], Any],
+    tmp_path: Path, capsys: pytest.CaptureFixture[str],
+) -> None:
+    ref, query, gt = synthetic_dataset
+    out = tmp_path / "two.json"
+    rc = main(["localization", "--reference", str(ref), "--query", str(query),
+               "--ground-truth", str(gt), "--method", "thumbnail-sad",
+               "--method", "eigensegment-k10,gisthoming", "--output", str(out), "-q"])
+    assert rc == 0
+    table = capsys.readouterr().out
+    assert "keyframe" not in table and "dead-reckoning" not in table
+    two = json.loads(out.read_text(encoding="utf-8"))
+    # In the order of the full table, with the same answers as when every method runs.
+    assert list(two["methods"]) == ["gisthoming", "eigensegment-k10", "thumbnail-sad"]
+    assert two["settings"]["methods"] == list(two["methods"])
+    full = synthetic_json[1]
+    for name in two["methods"]:
+        assert two["answers"][name] == full["answers"][name], name
+        assert two["methods"][name] == full["methods"][name], name
+    # A configured number of components that no eigensegment row uses.
+    k5 = tmp_path / "k5.json"
+    k5.write_text('{"teach": {"n_components": 5}}', encoding="utf-8")
+    rc = main(["localization", "--reference", str(ref), "--query", str(query),
+               "--ground-truth", str(gt), "--config", str(k5), "--method", "gisthoming",
+               "--json", "-q"])
+    assert rc == 0
+    data = json.loads(capsys.readouterr().out)
+    assert list(data["methods"]) == ["gisthoming"]
+    assert data["settings"]["config"]["teach"]["n_components"] == 5
 
 
 def test_plot_writes_a_png(synthetic_dataset: tuple[Path, Path, Path], tmp_path: Path) -> None:

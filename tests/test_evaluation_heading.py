@@ -183,6 +183,32 @@ def test_config_sets_what_the_gisthoming_methods_start_from(
     assert err.startswith("gisthoming: error: ") and "repeat.fusion" in err
 
 
+def test_method_runs_and_reports_only_the_chosen_methods(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ref, qry, offsets = _write_pairs(tmp_path, [0, 6, -6])
+    args = ["--reference", str(ref), "--query", str(qry), "--offsets", str(offsets), "-q"]
+    runs = {}
+    for name, extra in (
+        ("all", []),
+        ("some", ["--method", "ncc-thumbnail,gisthoming-path2", "--method", "gisthoming-mean"]),
+    ):
+        out = tmp_path / f"{name}.json"
+        assert main([*args, *extra, "--output", str(out)]) == 0
+        runs[name] = json.loads(out.read_text())
+        table = capsys.readouterr().out
+    assert "orb-histogram" not in table and "gisthoming-thesis" not in table
+    some, full = runs["some"], runs["all"]
+    assert list(some["methods"]) == ["gisthoming-path2", "gisthoming-mean", "ncc-thumbnail"]
+    assert "orb-histogram" not in some["settings"] and "ncc-thumbnail" in some["settings"]
+    for name in some["methods"]:
+        assert some["estimates_px"][name] == full["estimates_px"][name], name
+    assert set(some["timings_s"]) == {"gisthoming", "ncc-thumbnail"}
+    assert main([*args, "--method", "sift"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gisthoming: error: --method: unknown method sift")
+
+
 def test_command_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ref, qry, offsets = _write_pairs(tmp_path, [0, 3])
 

@@ -3,8 +3,8 @@
 ::
 
     gisthoming evaluate localization --reference DIR --query DIR --ground-truth FILE|same
-        [--tolerance N] [--threshold RAD] [--config FILE.json] [--json] [--plot FILE.png]
-        [--output RESULTS.json] [-q]
+        [--tolerance N] [--threshold RAD] [--config FILE.json] [--method NAME ...]
+        [--json] [--plot FILE.png] [--output RESULTS.json] [-q]
 
 Argument parsing stays here; :func:`~gisthoming.evaluation.localization.evaluate_localization`
 does the work. User errors raise :class:`~gisthoming.errors.GisthomingError` (one line; the
@@ -60,6 +60,9 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
     loc.add_argument("--config", metavar="FILE.json",
                      help="gisthoming configuration sections every method starts from, as for "
                      "'gisthoming teach --config' (e.g. {\"repeat\": {\"pace_change\": 0.1}})")
+    loc.add_argument("--method", action="append", metavar="NAME",
+                     help="run and report only this method (repeat the option or separate "
+                     "names by commas; default: every method)")
     loc.add_argument("--json", action="store_true",
                      help='print {"dataset", "settings", "methods"} as JSON instead of a table')
     loc.add_argument("--plot", metavar="FILE.png",
@@ -79,9 +82,10 @@ def cmd_localization(args: argparse.Namespace) -> int:
     """Run ``evaluate localization`` from parsed arguments; return the exit status."""
     from gisthoming.cli import _config_from_args
     from gisthoming.evaluation.groundtruth import load_ground_truth, same_index_ground_truth
-    from gisthoming.evaluation.localization import evaluate_localization, load_frames
+    from gisthoming.evaluation.localization import METHODS, evaluate_localization, load_frames
 
     base = _config_from_args(argparse.Namespace(config=args.config))
+    methods = chosen_methods(args.method, METHODS)
     same = args.ground_truth == "same"
     if args.tolerance is not None and not same:
         raise GisthomingError("--tolerance is only used with --ground-truth same")
@@ -102,7 +106,7 @@ def cmd_localization(args: argparse.Namespace) -> int:
         gt = load_ground_truth(args.ground_truth, len(query), len(reference))
     show = not args.quiet and sys.stderr.isatty()
     result = evaluate_localization(reference, query, gt, threshold_rad=args.threshold,
-                                   config=base, progress=show)
+                                   config=base, methods=methods, progress=show)
     if output is not None:
         write_json_atomic(output, result.to_output())
     if plot is not None:
@@ -117,6 +121,16 @@ def cmd_localization(args: argparse.Namespace) -> int:
             if path is not None:
                 print(f"wrote {what} {path}")
     return 0
+
+
+def chosen_methods(requested: Sequence[str] | None, available: Sequence[str]) -> list[str]:
+    """``--method`` values checked against the command's methods (in their order)."""
+    from gisthoming.evaluation.metrics import select_methods
+
+    try:
+        return select_methods(requested, available)
+    except ValueError as exc:
+        raise GisthomingError(f"--method: {exc}") from None
 
 
 def _check_writable(path: Path) -> None:

@@ -48,6 +48,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,7 +60,7 @@ from gisthoming.config import Config
 from gisthoming.errors import GisthomingError, RouteError
 from gisthoming.evaluation import heading_baselines as hb
 from gisthoming.evaluation.localization import Frames
-from gisthoming.evaluation.metrics import json_safe
+from gisthoming.evaluation.metrics import json_safe, select_methods
 from gisthoming.gist import GistExtractor
 from gisthoming.preprocess import working_image
 from gisthoming.repeat import Repeater
@@ -307,6 +308,7 @@ def evaluate_heading(
     tolerance_px: float | None = None,
     offsets_source: str = "offsets",
     config: Config | None = None,
+    methods: Sequence[str] | None = None,
     progress: bool = False,
 ) -> HeadingEvaluation:
     """Estimate the offset of every pair with every method.
@@ -324,6 +326,9 @@ def evaluate_heading(
     config : Config, optional
         What every gisthoming method starts from (default ``Config()``): the route is taught
         and repeated with it, and the variants change only what they name.
+    methods : sequence of str, optional
+        Names from :func:`method_names` to run and report (default: all); the others are
+        not computed.
     progress : bool
         Show a progress bar over the pairs on stderr.
 
@@ -335,7 +340,8 @@ def evaluate_heading(
     ------
     GisthomingError
         No pairs, different numbers of frames or labels, frames of different widths, a bad
-        tolerance, or a reference frame that cannot be taught (e.g. blank).
+        tolerance, an unknown method, or a reference frame that cannot be taught (e.g.
+        blank).
     """
     start = time.perf_counter()
     n = len(reference)
@@ -378,9 +384,16 @@ def evaluate_heading(
         "gisthoming-median": dataclasses.replace(cfg.repeat, fusion="weighted_median"),
     }
     n_paths = len(cfg.teach.path_offsets)
-    names = method_names(n_paths)
+    try:
+        names = select_methods(methods, method_names(n_paths))
+    except ValueError as exc:
+        raise GisthomingError(str(exc)) from None
+    variants = {name: rcfg for name, rcfg in variants.items() if name in names}
+    default_step = any(n == DEFAULT_METHOD or n.startswith("gisthoming-path") for n in names)
+    gist_methods = default_step or bool(variants)
     est: dict[str, list[float]] = {name: [] for name in names}
-    timings = {DEFAULT_METHOD: 0.0, "orb-histogram": 0.0, "ncc-thumbnail": 0.0}
+    timings = {n: 0.0 for n in (DEFAULT_METHOD, "orb-histogram", "ncc-thumbnail")
+               if n in names or (n == DEFAULT_METHOD and gist_methods)}
     extractor = GistExtractor(cfg.image, cfg.gist, cfg.teach.window[1])
 
     from tqdm import tqdm
@@ -397,33 +410,40 @@ def evaluate_heading(
     )
     for i, (ref, qry) in enumerate(bar):
         t0 = time.perf_counter()
-        teacher = Teacher(cfg)
-        teacher.add(ref)
-        try:
-            route = teacher.finish()
-        except RouteError as exc:
-            raise GisthomingError(f"reference image {reference.names[i]}: {exc}") from exc
-        working, crop = working_image(qry, cfg.image)
-        maps = extractor.maps(working)
-        res = Repeater(route, repeat=cfg.repeat, control=cfg.control).step_maps(
-            maps, crop, image_width=width
-        )
-        est[DEFAULT_METHOD].append(res.heading_px)
-        for p, path in enumerate(res.paths):
-            est[f"gisthoming-path{p}"].append(path.offset_px)
+        if gist_methods:
+            teacher = Teacher(cfg)
+            teacher.add(ref)
+            try:
+                route = teacher.finish()
+            except RouteError as exc:
+                raise GisthomingError(f"reference image {reference.names[i]}: {exc}") from exc
+            working, crop = working_image(qry, cfg.image)
+            maps = extractor.maps(working)
+        if default_step:
+            res = Repeater(route, repeat=cfg.repeat, control=cfg.control).step_maps(
+                maps, crop, image_width=width
+            )
+            if DEFAULT_METHOD in est:
+                est[DEFAULT_METHOD].append(res.heading_px)
+            for p, path in enumerate(res.paths):
+                if f"gisthoming-path{p}" in est:
+                    est[f"gisthoming-path{p}"].append(path.offset_px)
         for name, rcfg in variants.items():
             r = Repeater(route, repeat=rcfg, control=cfg.control).step_maps(
                 maps, crop, image_width=width
             )
             est[name].append(r.heading_px)
         t1 = time.perf_counter()
-        est["orb-histogram"].append(hb.orb_histogram_offset(ref, qry))
+        if "orb-histogram" in est:
+            est["orb-histogram"].append(hb.orb_histogram_offset(ref, qry))
         t2 = time.perf_counter()
-        est["ncc-thumbnail"].append(hb.ncc_thumbnail_offset(ref, qry))
+        if "ncc-thumbnail" in est:
+            est["ncc-thumbnail"].append(hb.ncc_thumbnail_offset(ref, qry))
         t3 = time.perf_counter()
-        timings[DEFAULT_METHOD] += t1 - t0
-        timings["orb-histogram"] += t2 - t1
-        timings["ncc-thumbnail"] += t3 - t2
+        for name, dt in ((DEFAULT_METHOD, t1 - t0), ("orb-histogram", t2 - t1),
+                         ("ncc-thumbnail", t3 - t2)):
+            if name in timings:
+                timings[name] += dt
     bar.close()
 
     dataset = {
@@ -458,8 +478,9 @@ def evaluate_heading(
                 for name, rcfg in variants.items()
             },
         },
-        "orb-histogram": hb.ORB_SETTINGS,
-        "ncc-thumbnail": hb.NCC_SETTINGS,
+        **{name: value for name, value in (("orb-histogram", hb.ORB_SETTINGS),
+                                           ("ncc-thumbnail", hb.NCC_SETTINGS)) if name in names},
+        "methods": names,
         "config": cfg.to_dict(),
     }
     return HeadingEvaluation(
@@ -490,7 +511,7 @@ def plot_heading(result: HeadingEvaluation, path: str | Path) -> None:
     plt = require_matplotlib()
     out = Path(path)
     names = list(result.estimates)
-    cols = 4
+    cols = min(4, len(names))
     rows = (len(names) + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.4 * rows), squeeze=False)
     gt, tol = result.labels, result.tolerance_px

@@ -3,8 +3,8 @@
 ::
 
     gisthoming evaluate heading --reference DIR --query DIR --offsets FILE
-        [--tolerance PX] [--config FILE.json] [--json] [--plot FILE.png]
-        [--output RESULTS.json] [-q]
+        [--tolerance PX] [--config FILE.json] [--method NAME ...] [--json]
+        [--plot FILE.png] [--output RESULTS.json] [-q]
 
 Argument parsing stays here; :func:`~gisthoming.evaluation.heading.evaluate_heading` does the
 work. User errors raise :class:`~gisthoming.errors.GisthomingError` (one line).
@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from gisthoming.errors import GisthomingError
-from gisthoming.evaluation.cli import _check_writable, write_json_atomic
+from gisthoming.evaluation.cli import _check_writable, chosen_methods, write_json_atomic
 
 
 def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
@@ -85,6 +85,13 @@ def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
         help="gisthoming configuration sections the gisthoming methods start from, as for "
         "'gisthoming teach --config' (e.g. {\"teach\": {\"heading_columns\": 40}})",
     )
+    p.add_argument(
+        "--method",
+        action="append",
+        metavar="NAME",
+        help="run and report only this method (repeat the option or separate names by "
+        "commas; default: every method)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_heading)
     return p
@@ -93,10 +100,16 @@ def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
 def cmd_heading(args: argparse.Namespace) -> int:
     """Run ``evaluate heading`` from parsed arguments; return the exit status."""
     from gisthoming.cli import _config_from_args
-    from gisthoming.evaluation.heading import evaluate_heading, load_offsets, plot_heading
+    from gisthoming.evaluation.heading import (
+        evaluate_heading,
+        load_offsets,
+        method_names,
+        plot_heading,
+    )
     from gisthoming.evaluation.localization import load_frames
 
     config = _config_from_args(argparse.Namespace(config=args.config))
+    methods = chosen_methods(args.method, method_names(len(config.teach.path_offsets)))
 
     if args.tolerance is not None and not args.tolerance > 0:
         raise GisthomingError(
@@ -127,6 +140,7 @@ def cmd_heading(args: argparse.Namespace) -> int:
         tolerance_px=args.tolerance,
         offsets_source=str(args.offsets),
         config=config,
+        methods=methods,
         progress=show,
     )
     if output is not None:

@@ -73,6 +73,7 @@ from gisthoming.evaluation.metrics import (
     recall_at_1,
     segment_middle_frames,
     segment_stats,
+    select_methods,
 )
 from gisthoming.gist import GistExtractor
 from gisthoming.heading import path_windows
@@ -361,6 +362,7 @@ def evaluate_localization(
     *,
     threshold_rad: float | None = None,
     config: Config | None = None,
+    methods: Sequence[str] | None = None,
     progress: bool = False,
 ) -> LocalizationEvaluation:
     """Run every method of :data:`METHODS` on the query frames.
@@ -376,6 +378,9 @@ def evaluate_localization(
     config : Config, optional
         What every method starts from (default ``Config()``); the methods then change only
         what they name (``teach.n_components``, ``repeat.pace_prior``).
+    methods : sequence of str, optional
+        Names from :data:`METHODS` to run and report (default: all); the others are not
+        computed.
     progress : bool
         Show a progress bar over the query frames on stderr.
 
@@ -386,10 +391,14 @@ def evaluate_localization(
     Raises
     ------
     GisthomingError
-        Empty runs, a ground truth that does not fit them, a bad threshold, or no usable
-        (non-blank) reference frame.
+        Empty runs, a ground truth that does not fit them, a bad threshold, an unknown
+        method, or no usable (non-blank) reference frame.
     """
     start = time.perf_counter()
+    try:
+        chosen = select_methods(methods, METHODS)
+    except ValueError as exc:
+        raise GisthomingError(str(exc)) from None
     n_ref, n_query = len(reference), len(query)
     if n_ref == 0 or n_query == 0:
         raise GisthomingError("reference and query runs need at least one frame each")
@@ -407,15 +416,20 @@ def evaluate_localization(
     # Teach one route per number of components (the default's k is reused, not re-taught).
     t0 = time.perf_counter()
     taught: dict[int, tuple[Route, IntArray]] = {}
-    for k in sorted({base.teach.n_components, *EIGENSEGMENT_COMPONENTS.values()}):
+    wanted_k = {k for name, k in EIGENSEGMENT_COMPONENTS.items() if name in chosen}
+    for k in sorted({base.teach.n_components, *wanted_k}):
         taught[k] = _teach(reference.images, base.replace(**{"teach.n_components": k}))
     timings["teach"] = time.perf_counter() - t0
     default_k = base.teach.n_components
     frame_by_frame = base.replace(**{"repeat.pace_prior": False})
-    runs = [_route_run(name, *taught[k], frame_by_frame)
-            for name, k in EIGENSEGMENT_COMPONENTS.items()]
     droute, dused = taught[default_k]
-    default = next(r for r in runs if r.route is droute)  # its single-frame similarities
+    runs = [_route_run(name, *taught[k], frame_by_frame)
+            for name, k in EIGENSEGMENT_COMPONENTS.items() if k in taught]
+    # The run whose single-frame similarities make the similarity image (the default k).
+    default = next((r for r in runs if r.route is droute), None)
+    if default is None:  # a configured k that no eigensegment method uses: not reported
+        default = _route_run(f"eigensegment-k{default_k}", droute, dused, frame_by_frame)
+        runs.append(default)
     # gisthoming: the default Repeater with its pace belief, from segment 0 and from anywhere.
     gm_run = _route_run(DEFAULT_METHOD, droute, dused)
     gm_global = Repeater(droute)
@@ -423,10 +437,23 @@ def evaluate_localization(
     # The constant-speed assumption: one unit of distance per reference frame, and this many
     # units per query frame.
     rate = (n_ref - 1) / max(1, n_query - 1)
-    cs_route, cs_used = _teach(reference.images, base, timeline=True)
+    constant_speed = "gisthoming-constant-speed" in chosen
+    cs_route, cs_used = (_teach(reference.images, base, timeline=True) if constant_speed
+                         else (droute, dused))
     cs_run = _route_run("gisthoming-constant-speed", cs_route, cs_used)
     cs_global = Repeater(cs_route)
     cs_global.reset(anywhere=True)
+    belief_runs = [
+        (run, rep, answers, travelled)
+        for run, rep, answers, travelled in (
+            (gm_run, gm_run.repeater, gm_run.tracking_answers, 1.0),
+            (gm_run, gm_global, gm_run.global_answers, 1.0),
+            (cs_run, cs_run.repeater, cs_run.tracking_answers, rate),
+            (cs_run, cs_global, cs_run.global_answers, rate),
+        )
+        if run.name in chosen
+    ]
+    thumbs = "thumbnail-sad" in chosen
     paths = droute.paths
     centre = len(paths) // 2
 
@@ -442,7 +469,7 @@ def evaluate_localization(
         np.searchsorted(paths[centre].start_frames, np.arange(dused.size), side="right") - 1
     )
     t0 = time.perf_counter()
-    ref_thumbs = baselines.thumbnails(reference.images)
+    ref_thumbs = baselines.thumbnails(reference.images) if thumbs else None
     timings["thumbnails"] = time.perf_counter() - t0
 
     kf_global: list[list[int]] = []
@@ -466,6 +493,8 @@ def evaluate_localization(
         descriptors = [maps.descriptor(w.left, w.width) for w in windows]
         # Eigensegment methods: global over all segments, and tracking with a Repeater.
         for run in runs:
+            if run.name not in chosen and run is not default:
+                continue
             sims = [
                 reconstruction_similarity(d, p.means, p.components)
                 for d, p in zip(descriptors, run.route.paths, strict=True)
@@ -473,22 +502,18 @@ def evaluate_localization(
             run.global_answers.append(
                 [int(m[int(np.argmax(s))]) for m, s in zip(run.middles, sims, strict=True)]
             )
-            result = run.repeater.step_maps(maps, crop, image_width=int(image.shape[1]))
-            run.tracking_answers.append(
-                [int(m[r.segment]) for m, r in zip(run.middles, result.paths, strict=True)]
-            )
+            if run.name in chosen:
+                result = run.repeater.step_maps(maps, crop, image_width=int(image.shape[1]))
+                run.tracking_answers.append(
+                    [int(m[r.segment]) for m, r in zip(run.middles, result.paths, strict=True)]
+                )
             if run is default:
                 valid = seg_of_ref >= 0
                 similarity[qi, valid] = sims[centre][seg_of_ref[valid]]
         # gisthoming: about one reference frame per query frame, at the pace it believes.
         # Constant speed: the same Repeater on a route taught with a timeline, told how far
         # each query frame drove.
-        for run, rep, answers, travelled in (
-            (gm_run, gm_run.repeater, gm_run.tracking_answers, 1.0),
-            (gm_run, gm_global, gm_run.global_answers, 1.0),
-            (cs_run, cs_run.repeater, cs_run.tracking_answers, rate),
-            (cs_run, cs_global, cs_run.global_answers, rate),
-        ):
+        for run, rep, answers, travelled in belief_runs:
             res = rep.step_maps(maps, crop, image_width=int(image.shape[1]),
                                 travelled=0.0 if qi == 0 else travelled)
             answers.append([int(m[r.segment]) for m, r in zip(run.middles, res.paths,
@@ -503,19 +528,22 @@ def evaluate_localization(
             kf_prev[p] = lo + int(np.argmax(s[lo:hi]))
         kf_tracking.append([int(default.middles[p][i]) for p, i in enumerate(kf_prev)])
         # Thumbnails: global and within prev - 2 .. prev + 10 reference frames.
-        dist = baselines.sad(baselines.thumbnail(image).ravel(), ref_thumbs)
-        th_global.append(baselines.best_match(dist))
-        th_prev = baselines.best_match(dist, th_prev)
-        th_tracking.append(th_prev)
+        if ref_thumbs is not None:
+            dist = baselines.sad(baselines.thumbnail(image).ravel(), ref_thumbs)
+            th_global.append(baselines.best_match(dist))
+            th_prev = baselines.best_match(dist, th_prev)
+            th_tracking.append(th_prev)
         if qi == curve_query:
             curves = _curves(qi, descriptors[centre], runs, kf_sims[centre], dused, gt, centre)
     bar.close()
     timings["query"] = time.perf_counter() - t0
 
-    methods: dict[str, MethodResult] = {}
-    for run in [gm_run, *runs]:
+    results: dict[str, MethodResult] = {}
+    for run in [gm_run, *runs, cs_run]:
+        if run.name not in chosen:
+            continue
         n_seg, med = segment_stats([p.frame_counts for p in run.route.paths])
-        methods[run.name] = MethodResult(
+        results[run.name] = MethodResult(
             run.name,
             lower_median(np.asarray(run.global_answers).T),
             lower_median(np.asarray(run.tracking_answers).T),
@@ -523,23 +551,20 @@ def evaluate_localization(
             med,
         )
     n_seg, med = segment_stats([p.frame_counts for p in paths])
-    methods["keyframe"] = MethodResult(
+    results["keyframe"] = MethodResult(
         "keyframe", lower_median(np.asarray(kf_global).T), lower_median(np.asarray(kf_tracking).T),
         n_seg, med,
     )  # fmt: skip
-    methods["thumbnail-sad"] = MethodResult(
-        "thumbnail-sad", np.asarray(th_global, dtype=np.int64),
-        np.asarray(th_tracking, dtype=np.int64), n_ref, 1.0,
-    )  # fmt: skip
-    n_seg, med = segment_stats([p.frame_counts for p in cs_route.paths])
-    methods[cs_run.name] = MethodResult(
-        cs_run.name, lower_median(np.asarray(cs_run.global_answers).T),
-        lower_median(np.asarray(cs_run.tracking_answers).T), n_seg, med,
-    )  # fmt: skip
-    methods["dead-reckoning"] = MethodResult(
+    if thumbs:
+        results["thumbnail-sad"] = MethodResult(
+            "thumbnail-sad", np.asarray(th_global, dtype=np.int64),
+            np.asarray(th_tracking, dtype=np.int64), n_ref, 1.0,
+        )  # fmt: skip
+    results["dead-reckoning"] = MethodResult(
         "dead-reckoning", np.full(n_query, (n_ref - 1) // 2, dtype=np.int64),
         np.rint(np.arange(n_query) * rate).astype(np.int64), n_ref, 1.0,
     )  # fmt: skip
+    methods_out = {name: results[name] for name in chosen}
 
     dataset = {
         "reference": reference.description,
@@ -591,12 +616,13 @@ def evaluate_localization(
             "resize": "cv2.INTER_AREA",
             "distance": "sum of absolute differences",
         },
+        "methods": chosen,
         "route_precision": "float32 in memory (no route file)",
         "config": cfg.to_dict(),
     }
     elapsed = time.perf_counter() - start
     return LocalizationEvaluation(
-        dataset, settings, gt, methods, similarity, curves, elapsed, timings
+        dataset, settings, gt, methods_out, similarity, curves, elapsed, timings
     )
 
 

@@ -152,3 +152,27 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, float) and not np.isfinite(value):
         return None
     return value
+
+
+def select_methods(requested: Sequence[str] | None, available: Sequence[str]) -> list[str]:
+    """The methods to run, in the order of ``available``.
+
+    ``requested`` holds names, each possibly a comma-separated list; None or empty means all
+    of ``available``.
+
+    Raises
+    ------
+    ValueError
+        Naming an unknown method and listing the known ones.
+    """
+    if not requested:
+        return list(available)
+    names = {n.strip() for item in requested for n in str(item).split(",") if n.strip()}
+    unknown = sorted(names - set(available))
+    if unknown:
+        raise ValueError(
+            f"unknown method {', '.join(unknown)}; choose from {', '.join(available)}"
+        )
+    if not names:
+        raise ValueError(f"no method named; choose from {', '.join(available)}")
+    return [n for n in available if n in names]

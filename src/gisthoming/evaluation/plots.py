@@ -3,8 +3,9 @@
 Left: thesis Fig. 4.2 for the middle scored query frame -- the similarity of the query to every
 segment of the centre path, by eigensegment reconstruction (one curve per number of components)
 and by direct keyframe comparison, with the correct segments shaded. Right: the query x
-reference similarity of the ``gisthoming`` method (global, centre path), the ground-truth band
-and the global and tracking answers.
+reference single-frame eigensegment similarity (the configured number of components, centre
+path), the ground-truth band, and the global and tracking answers of ``gisthoming`` (of the
+first method evaluated where ``gisthoming`` was not).
 """
 
 from __future__ import annotations
@@ -75,7 +76,9 @@ def plot_localization(result: LocalizationEvaluation, path: str | Path) -> None:
     gt = result.ground_truth
     right.plot(gt.first - 0.5, gt.query, color="white", lw=0.8)
     right.plot(gt.last + 0.5, gt.query, color="white", lw=0.8, label="ground truth")
-    method = result.methods[DEFAULT_METHOD]
+    # The answers of gisthoming, or of the first method evaluated without it.
+    shown = DEFAULT_METHOD if DEFAULT_METHOD in result.methods else next(iter(result.methods))
+    method = result.methods[shown]
     q = np.arange(sim.shape[0])
     right.scatter(method.global_answers, q, s=9, marker="x", color="tab:red", label="global")
     right.scatter(method.tracking_answers, q, s=9, marker="o", facecolors="none",
@@ -84,7 +87,7 @@ def plot_localization(result: LocalizationEvaluation, path: str | Path) -> None:
     right.set_ylim(sim.shape[0] - 0.5, -0.5)
     right.set_xlabel("reference frame")
     right.set_ylabel("query frame")
-    right.set_title(f"{DEFAULT_METHOD}: query x reference similarity")
+    right.set_title(f"eigensegment similarity; answers of {shown}")
     right.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     tmp = out.with_name(f".{out.name}.tmp.png")

@@ -459,8 +459,8 @@ def evaluate_heading(
         "offset_convention": "content at column u of the reference appears near column "
         "u + offset of the query (full-resolution pixels)",
         "gisthoming": {
-            "route": "one-frame route taught from the reference image with the settings' "
-            "config" + (" (default Config)" if config is None else " (given)"),
+            "route": "one-frame route taught from the reference image with the "
+            "configuration under 'config'" + (" (the defaults)" if config is None else ""),
             DEFAULT_METHOD: "Repeater(route).step(query).heading_px, the config's repeat settings "
             f"(heading_template={cfg.repeat.heading_template}, "
             f"heading_similarity={cfg.repeat.heading_similarity}, fusion={cfg.repeat.fusion}, "

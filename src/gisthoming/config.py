@@ -272,9 +272,9 @@ class RepeatConfig:
     explains the view that well, the best candidate's angle; the paths' log-likelihoods
     averaged).
     The candidates are the local window and every segment where the belief holds mass; each
-    path's segment is the one holding the belief's median. Near-ties between the views of
-    neighbouring segments (a change of light) are then decided by the distance driven instead
-    of by whichever segment the path was in.
+    path's segment is the one holding the belief's median (see ``progress_estimate``).
+    Near-ties between the views of neighbouring segments (a change of light) are then decided
+    by the distance driven instead of by whichever segment the path was in.
     ``pace_prior`` (default on; False = the thesis's hard choice in the local window): for a
     route that recorded no motion (taught from images or a video), the same belief over the
     taught frames, moved each frame by about one taught frame (scaled by the time between

@@ -31,7 +31,8 @@ motion, localization goes through one belief over the taught frames shared by th
 (:class:`~gisthoming.progress.ProgressFilter`), moved each frame by the distance driven (the
 speed last commanded times the time since the previous stamp, or a distance the caller
 measured) and weighed by how well the candidate segments reconstruct each path's view;
-every path answers with the segment that holds the belief's median. For a route that recorded
+every path answers with the segment that holds the belief's median (within the local window
+that holds most of it, ``RepeatConfig.progress_estimate``). For a route that recorded
 no motion, ``RepeatConfig.pace_prior`` (on by default) keeps the same belief over the taught
 frames one unit apart and estimates the pace with it (about one taught frame per frame, see
 :func:`~gisthoming.progress.pace_filter`). With both off (the thesis) localization uses the

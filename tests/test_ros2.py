@@ -467,14 +467,22 @@ def test_cli_user_errors_are_one_line(ros_env: int, tmp_path: Path,
     assert "teach.threshold_rad" in capsys.readouterr().err
 
 
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("inherited", ["default", "ignored"])
 def test_gisthoming_ros2_process_teaches_and_saves_on_sigint(
-    ros_env: int, tmp_path: Path, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+    ros_env: int, tmp_path: Path, synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+    inherited: str,
 ) -> None:
+    """``ignored``: started as a shell starts a background job, with SIGINT ignored."""
     out = tmp_path / "proc.route"
     proc = subprocess.Popen(
         [sys.executable, "-m", "gisthoming.ros2.node", "teach", "--route", str(out),
          "--ros-args", "-r", "/camera/image_raw:=/cam", "-p", "teach.threshold_rad:=0.15"],
         env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        preexec_fn=_ignore_sigint if inherited == "ignored" else None,
     )  # fmt: skip
     context = Context()
     rclpy.init(context=context, domain_id=ros_env, signal_handler_options=SignalHandlerOptions.NO)

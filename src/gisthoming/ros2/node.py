@@ -546,7 +546,7 @@ def _plain(value: Any) -> Any:
 
 
 def spin(node: GisthomingNode) -> None:
-    """Spin ``node`` until its context shuts down or Ctrl-C / SIGTERM, then :meth:`close` it."""
+    """Spin ``node`` until its context shuts down or SIGINT / SIGTERM, then :meth:`close` it."""
     import signal
 
     from rclpy.executors import SingleThreadedExecutor
@@ -554,7 +554,9 @@ def spin(node: GisthomingNode) -> None:
     def terminate(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, terminate)
+    # SIGINT too: a process started in the background by a shell inherits SIGINT ignored, and
+    # Python then installs no handler of its own, so Ctrl-C from a launcher would be lost.
+    previous = {sig: signal.signal(sig, terminate) for sig in (signal.SIGINT, signal.SIGTERM)}
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
@@ -563,7 +565,8 @@ def spin(node: GisthomingNode) -> None:
     except KeyboardInterrupt:
         pass
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         node.close()
         executor.shutdown()
         node.destroy_node()

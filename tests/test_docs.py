@@ -100,11 +100,25 @@ def test_readme_is_a_front_page() -> None:
 PAGES = ["README.md", "CHANGELOG.md", *(f"docs/{p.name}" for p in sorted(ROOT.glob("docs/*.md")))]
 
 
+def _anchors(text: str) -> set[str]:
+    """GitHub's anchors of a page's headings."""
+    text = re.sub(r"```.*?```", "", text, flags=re.DOTALL)
+    out = set()
+    for heading in re.findall(r"^#+ (.+)$", text, re.MULTILINE):
+        slug = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+        out.add(slug.replace(" ", "-"))
+    return out
+
+
 @pytest.mark.parametrize("page", PAGES)
 def test_relative_links_resolve(page: str) -> None:
     path = ROOT / page
     text = path.read_text(encoding="utf-8")
-    for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text):
+    for target, anchor in re.findall(r"\]\(([^)#\s]*)(?:#([^)\s]*))?\)", text):
         if "://" in target:
             continue
-        assert (path.parent / target).exists(), f"{page} links to missing {target}"
+        linked = (path.parent / target) if target else path
+        assert linked.exists(), f"{page} links to missing {target}"
+        if anchor and linked.suffix == ".md":
+            assert anchor in _anchors(linked.read_text(encoding="utf-8")), (
+                f"{page} links to {target}#{anchor}, which has no such heading")

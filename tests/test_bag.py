@@ -28,7 +28,7 @@ from rosbags.typesys import Stores, get_typestore
 from gisthoming import cli
 from gisthoming.bag import BagSource, split_spec  # registers bag:
 from gisthoming.errors import SourceError
-from gisthoming.ros2.convert import decode_compressed, decode_raw, encode_raw
+from gisthoming.imagemsg import decode_compressed, decode_raw, encode_raw
 from gisthoming.routefile import load_route
 from gisthoming.sources import Frame, open_source
 from gisthoming.synthetic import SyntheticRun
@@ -346,7 +346,7 @@ def test_cli_repeat_moves_the_belief_by_the_recorded_speed(
     capsys.readouterr()
     assert cli.main(["repeat", str(route), f"bag:{bag}", "--json-summary", "-q"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["motion_prior"].startswith("on")
+    assert "(the distance the recording drove" in summary["localization"]
     assert summary["finished"]
     folder = tmp_path / "frames"
     folder.mkdir()
@@ -354,7 +354,8 @@ def test_cli_repeat_moves_the_belief_by_the_recorded_speed(
         cv2.imwrite(str(folder / f"{i:03d}.png"), image)
     assert cli.main(["repeat", str(route), str(folder), "--json-summary", "-q"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["motion_prior"] == "off: the source records no speed"
+    assert summary["localization"].startswith("local window")
+    assert "records no speed" in summary["localization"]
     assert summary["finished"]
 
 

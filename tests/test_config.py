@@ -12,8 +12,6 @@ from gisthoming.config import (
     ControlConfig,
     GistConfig,
     ImageConfig,
-    RepeatConfig,
-    TeachConfig,
 )
 from gisthoming.errors import ConfigError, GisthomingError
 
@@ -48,21 +46,16 @@ def test_heading_defaults_are_the_improvements() -> None:
     assert c.teach.heading_size(c.gist) == 20 * 20 * 4
     assert c.repeat.fusion == "combined"
     assert c.repeat.heading_similarity == "normalized"
-    assert c.repeat.heading_template == "fine"
+    assert c.repeat.localization == "aligned" and c.repeat.progress_belief
     thesis = Config.from_dict(
         {
             "teach": {"heading_columns": 0},
-            "repeat": {
-                "fusion": "weighted_mean",
-                "heading_similarity": "cosine",
-                "heading_template": "keyframe",
-            },
+            "repeat": {"fusion": "weighted_mean", "heading_similarity": "cosine"},
         }
     )
     assert thesis.teach.heading_columns == 0 and thesis.teach.heading_size(thesis.gist) == 0
     assert thesis.repeat.fusion == "weighted_mean"
     assert thesis.repeat.heading_similarity == "cosine"
-    assert thesis.repeat.heading_template == "keyframe"
 
 
 @pytest.mark.parametrize(
@@ -98,13 +91,17 @@ def test_heading_defaults_are_the_improvements() -> None:
         ("teach.heading_columns", 301),
         ("repeat.window_behind", -1),
         ("repeat.window_ahead", -2),
-        ("repeat.max_shift_px", -1),
         ("repeat.fusion", "mean"),
+        ("repeat.fusion", "weighted_median"),
         ("repeat.heading_similarity", "ncc"),
-        ("repeat.heading_template", "window"),
         ("repeat.finish_segments", -1),
-        ("repeat.finish_rule", "most"),
-        ("repeat.localize_at", "centre"),
+        ("repeat.localization", "path"),
+        ("repeat.align_px", -1),
+        ("repeat.view_spread_rad", 0.0),
+        ("repeat.pace_range", 0.5),
+        ("repeat.pace_change", 1.5),
+        ("safety.min_confidence", 1.5),
+        ("safety.frame_timeout_s", 0.0),
         ("control.gain", -1.0),
         ("control.max_angular", 0.0),
         ("control.hfov_deg", 0.5),
@@ -118,9 +115,9 @@ def test_validate_rejects_bad_values(key: str, value: Any) -> None:
     assert isinstance(info.value, GisthomingError) and isinstance(info.value, ValueError)
     # The same value in a section built directly is rejected by validate().
     section, _, name = key.partition(".")
-    kinds = {"image": ImageConfig, "gist": GistConfig, "teach": TeachConfig,
-             "repeat": RepeatConfig, "control": ControlConfig}
-    cfg = Config(**{section: kinds[section](**{name: value})})
+    from gisthoming.config import SECTIONS
+
+    cfg = Config(**{section: SECTIONS[section](**{name: value})})
     with pytest.raises(ConfigError):
         cfg.validate()
 
@@ -151,10 +148,10 @@ def test_round_trip() -> None:
             "gist.mode": "exact",
             "teach.path_offsets": [-100, 0, 50, 100],
             "teach.threshold_rad": 0.2,
-            "repeat.max_shift_px": 80,
-            "repeat.fusion": "weighted_median",
+            "repeat.fusion": "weighted_mean",
             "repeat.heading_similarity": "cosine",
-            "repeat.heading_template": "keyframe",
+            "repeat.localization": "algorithm2",
+            "safety.min_confidence": 0.3,
             "teach.heading_columns": 12,
             "control.gain": 0.5,
         }
@@ -169,7 +166,7 @@ def test_round_trip() -> None:
 
 def test_to_dict_is_json_ready() -> None:
     d = Config().to_dict()
-    assert set(d) == {"image", "gist", "teach", "repeat", "control"}
+    assert set(d) == {"image", "gist", "teach", "repeat", "control", "safety"}
     assert d["teach"]["threshold_rad"] == 0.1
     json.dumps(d, allow_nan=False)
 
@@ -233,3 +230,55 @@ def test_thesis_switches_every_improvement_off() -> None:
     assert thesis.teach.threshold_rad == cfg.teach.threshold_rad  # Table 4.1 is shared
     with pytest.raises(ConfigError, match=r"control\.feedforward"):
         Config.from_dict({"control": {"feedforward": "sometimes"}})
+
+
+def test_every_option_has_a_one_line_doc() -> None:
+    import dataclasses
+
+    from gisthoming.config import SECTIONS
+
+    for name, section in SECTIONS.items():
+        for f in dataclasses.fields(section):
+            doc = f.metadata.get("doc", "")
+            assert doc and "\n" not in doc, f"{name}.{f.name} has no one-line doc"
+    assert len(dataclasses.fields(SECTIONS["repeat"])) <= 12
+
+
+@pytest.mark.parametrize(
+    ("key", "replacement"),
+    [("repeat.motion_prior", "progress_belief"), ("repeat.localize_at", "localization"),
+     ("repeat.heading_template", "heading_similarity"), ("repeat.finish_rule", "nothing")],
+)
+def test_removed_options_name_what_replaced_them(key: str, replacement: str) -> None:
+    section, _, name = key.partition(".")
+    with pytest.raises(ConfigError, match=replacement):
+        Config.from_dict({section: {name: True}})
+    with pytest.raises(ConfigError, match=replacement):
+        Config().replace(**{key: True})
+
+
+def test_configurations_of_earlier_versions_are_upgraded() -> None:
+    """Route files store their repeat settings; an earlier version's map onto this one's."""
+    from gisthoming.config import upgrade_config_dict
+
+    old_default = {"repeat": {"fusion": "combined", "heading_template": "fine",
+                              "localize_at": "aligned", "refine_heading": True, "recover": True,
+                              "motion_prior": True, "pace_prior": True, "max_shift_px": None,
+                              "finish_rule": "all", "progress_estimate": "window_median",
+                              "rotation_prior": True, "window_ahead": 5}}
+    cfg = Config.from_dict(upgrade_config_dict(old_default))
+    assert cfg.repeat == dataclasses_replace(Config().repeat, window_ahead=5)
+    old_thesis = {"repeat": {"fusion": "weighted_mean", "heading_template": "keyframe",
+                             "heading_similarity": "cosine", "localize_at": "path",
+                             "refine_heading": False, "recover": False, "motion_prior": False,
+                             "pace_prior": False, "rotation_prior": False}}
+    assert Config.from_dict(upgrade_config_dict(old_thesis)).repeat == Config().thesis().repeat
+    odd = {"repeat": {"fusion": "weighted_median"}}
+    assert Config.from_dict(upgrade_config_dict(odd)).repeat.fusion == "combined"
+    assert old_default["repeat"]["fusion"] == "combined"  # the input is not changed
+
+
+def dataclasses_replace(obj, **changes):  # type: ignore[no-untyped-def]
+    import dataclasses
+
+    return dataclasses.replace(obj, **changes)

@@ -193,7 +193,7 @@ def test_zero_vector_gives_zero_similarity() -> None:
 def test_global_localization_and_keyframe_comparison() -> None:
     """Over a whole path, the eigensegment of the segment a descriptor came from wins; the plain
     keyframe comparison scores the segment's keyframe itself highest."""
-    from gisthoming.localize import keyframe_similarity, localize, localize_global
+    from gisthoming.localize import keyframe_similarity, localize
     from gisthoming.route import PathModel
 
     rng = np.random.default_rng(3)
@@ -212,9 +212,9 @@ def test_global_localization_and_keyframe_comparison() -> None:
         contrast=np.ones(s, np.float32),
     )
     v = (means[5] + 0.05 * comps[5, 0] - 0.03 * comps[5, 1]).astype(np.float32)
-    glob = localize_global(v, path)
+    glob = localize(v, path, current=0, behind=0, ahead=s)  # every segment
     assert glob.segment == 5 and glob.first == 0 and glob.similarity.shape == (s,)
-    assert glob.margin > 0
+    assert glob.margin > 0 and glob.best == glob.similarity.max()
     near = localize(v, path, current=4)  # window [3, 8]
     assert near.segment == 5 and near.first == 3
     far = localize(v, path, current=0)  # window [0, 4]: segment 5 is out of reach

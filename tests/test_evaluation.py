@@ -317,14 +317,14 @@ def test_config_sets_what_every_method_starts_from(
     tracking (the local window)."""
     ref, query, gt = synthetic_dataset
     cfg = tmp_path / "off.json"
-    cfg.write_text('{"repeat": {"pace_prior": false}}', encoding="utf-8")
+    cfg.write_text('{"repeat": {"progress_belief": false}}', encoding="utf-8")
     out = tmp_path / "off.out.json"
     rc = main(["localization", "--reference", str(ref), "--query", str(query),
                "--ground-truth", str(gt), "--config", str(cfg), "--output", str(out), "-q"])
     assert rc == 0
     capsys.readouterr()
     off = json.loads(out.read_text(encoding="utf-8"))
-    assert off["settings"]["config"]["repeat"]["pace_prior"] is False
+    assert off["settings"]["config"]["repeat"]["progress_belief"] is False
     answers = off["answers"]
     assert answers["gisthoming"]["tracking"] == answers["eigensegment-k2"]["tracking"]
     default = synthetic_json[1]["answers"]

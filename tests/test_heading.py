@@ -203,7 +203,7 @@ def test_combined_rule_weights_offsets_that_fewer_paths_reach() -> None:
 
 
 def test_combined_rule_with_a_gap_and_flat_curves() -> None:
-    """Disjoint ranges (max_shift_px with far-apart windows): no sub-pixel step across the gap;
+    """Disjoint ranges (far-apart windows of limited reach): no sub-pixel step across the gap;
     flat curves (a blank frame): offset 0, weight 0."""
     lo = _search(np.arange(-20, -9), np.linspace(0.1, 0.6, 11))  # rising to -10
     hi = _search(np.arange(10, 21), np.linspace(0.55, 0.1, 11))  # falling from +10
@@ -241,8 +241,6 @@ def _check_big_shift(photo: np.ndarray, shift: int) -> None:
     assert result.heading_px == pytest.approx(shift, abs=TOL_PX)
     # The centre window alone cannot reach it (offsets in working px, 600 per 640 input px).
     assert np.abs(result.paths[1].search.offsets).max() < abs(shift) * 600 / CROP_W
-    thesis = RepeatConfig(
-        heading_template="keyframe", heading_similarity="cosine", fusion="weighted_mean"
-    )
+    thesis = RepeatConfig(heading_similarity="cosine", fusion="weighted_mean")
     old = Repeater(route, repeat=thesis).step(current)
     assert abs(old.heading_px - shift) > 20.0

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from gisthoming.config import Config, RepeatConfig
-from gisthoming.errors import ConfigError
 from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
 from gisthoming.repeat import Repeater
 from gisthoming.synthetic import SyntheticRun
@@ -180,7 +179,7 @@ def test_motion_prior_outweighs_a_view_that_says_nothing(
     moving = Repeater(route)
     for frame in still:
         moving.step(frame, travelled=0.05)
-    blind = Repeater(route, repeat=RepeatConfig(motion_prior=False))
+    blind = Repeater(route, repeat=RepeatConfig(progress_belief=False))
     assert not blind.uses_motion
     for frame in still:
         blind.step(frame)
@@ -191,15 +190,18 @@ def test_motion_prior_outweighs_a_view_that_says_nothing(
     assert lo - 5 <= 30 <= hi + 5
 
 
-def test_route_without_motion_and_no_pace_belief_localizes_as_before(
+def test_route_without_motion_and_no_pace_belief_localizes_in_the_window(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:
+    """Without the belief, a route with and without recorded motion localize alike."""
     teach_run, repeat_run = synthetic_runs
     bare = _route(teach_run, motion=False)
-    rep = Repeater(bare, repeat=RepeatConfig(pace_prior=False))
+    rep = Repeater(bare, repeat=RepeatConfig(progress_belief=False))
     assert not rep.uses_motion and not rep.estimates_pace and rep.pace is None
     assert "local window" in rep.localization
-    off = Repeater(bare, repeat=RepeatConfig(motion_prior=False, pace_prior=False))
+    moving = _route(teach_run, motion=True)
+    off = Repeater(moving, repeat=RepeatConfig(progress_belief=False))
+    assert not off.uses_motion
     for frame in repeat_run.frames[:40]:
         a, b = rep.step(frame), off.step(frame)
         assert [p.segment for p in a.paths] == [p.segment for p in b.paths]
@@ -293,22 +295,22 @@ def test_take_state_across_pace_settings(
         rep.sent(rep.config.control.forward_speed)
     wider = Repeater(bare, repeat=RepeatConfig(pace_range=2.0))
     wider.take_state(rep)
-    assert wider._progress is not None and rep._progress is not None
-    assert wider._progress.joint.shape != rep._progress.joint.shape
-    np.testing.assert_allclose(wider._progress.belief, rep._progress.belief)
-    np.testing.assert_allclose(wider._progress.rate_belief, 1 / wider._progress.rates.size)
+    assert wider.belief is not None and rep.belief is not None
+    assert wider.belief.joint.shape != rep.belief.joint.shape
+    np.testing.assert_allclose(wider.belief.belief, rep.belief.belief)
+    np.testing.assert_allclose(wider.belief.rate_belief, 1 / wider.belief.rates.size)
     assert wider.segments == rep.segments
 
 
 def _replay(rep: Repeater, frames: list[np.ndarray], taught: list[int],
             stamps: list[float] | None = None) -> np.ndarray:
     """Replay recorded frames (the recording drove on); return |belief median - taught frame|."""
-    assert rep._progress is not None
+    assert rep.belief is not None
     errors = []
     for j, (frame, k) in enumerate(zip(frames, taught, strict=True)):
         rep.step(frame, stamp=None if stamps is None else stamps[j])
         rep.sent(rep.config.control.forward_speed)
-        errors.append(abs(rep._progress.median - k))
+        errors.append(abs(rep.belief.median - k))
     return np.asarray(errors)
 
 
@@ -368,31 +370,30 @@ def test_pace_belief_finds_the_place_from_anywhere(
     assert errors[10:].max() <= 2, errors
 
 
-def test_progress_estimate_median_is_kept_as_an_option(
+def test_paths_answer_from_the_most_probable_window(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:
-    """Each path answers with the segment of the frame the chosen estimate gives."""
+    """Each path answers with the segment of the window median of the belief, which differs
+    from the median of the whole belief while the belief has several modes."""
+    from gisthoming.localize import BeliefLocalizer
+
     teach_run, _ = synthetic_runs
     route = _route(teach_run, motion=False)
     centre = route.paths[len(route.paths) // 2]
-    for estimate in ("window_median", "median"):
-        rep = Repeater(route, repeat=RepeatConfig(progress_estimate=estimate))
-        rep.reset(anywhere=True)
-        filt = rep._progress
-        assert filt is not None
-        differ = 0
-        for j, k in enumerate(range(30, 60)):
-            result = rep.step(teach_run.frames[k], travelled=0.0 if j == 0 else 1.0)
-            window = filt.window_median(centre.start_frames, 6)
-            frame = window if estimate == "window_median" else filt.median
-            seg = int(np.searchsorted(centre.start_frames, frame, side="right") - 1)
-            assert result.paths[len(result.paths) // 2].segment == seg
-            differ += window != filt.median
-            if j >= 10:
-                assert abs(frame - k) <= 2
-        assert differ > 0  # from anywhere, the belief had several modes at first
-    with pytest.raises(ConfigError, match="progress_estimate"):
-        RepeatConfig(progress_estimate="mode").validate()  # type: ignore[arg-type]
+    rep = Repeater(route)
+    rep.reset(anywhere=True)
+    assert isinstance(rep.localizer, BeliefLocalizer)
+    filt = rep.localizer.filter
+    differ = 0
+    for j, k in enumerate(range(30, 60)):
+        result = rep.step(teach_run.frames[k], travelled=0.0 if j == 0 else 1.0)
+        window = filt.window_median(centre.start_frames, 6)
+        seg = int(np.searchsorted(centre.start_frames, window, side="right") - 1)
+        assert result.paths[len(result.paths) // 2].segment == seg
+        differ += window != filt.median
+        if j >= 10:
+            assert abs(window - k) <= 2
+    assert differ > 0  # from anywhere, the belief had several modes at first
 
 
 def test_commanded_speed_and_stamps_move_the_belief(
@@ -403,14 +404,17 @@ def test_commanded_speed_and_stamps_move_the_belief(
     teach_run, _ = synthetic_runs
     route = _route(teach_run, motion=True)
     rep = Repeater(route)
-    assert rep._progress is not None
+    assert rep.belief is not None
     rep.step(teach_run.frames[0], stamp=10.0)
     speed = rep._last_speed
     assert speed > 0
-    before = rep._progress.belief @ rep._progress.distance
-    rep._progress.predict(0.0)  # no-op reference
-    rep._predict(stamp=12.0, travelled=None)  # 2 s later
-    after = rep._progress.belief @ rep._progress.distance
+    before = rep.belief.belief @ rep.belief.distance
+    rep.belief.predict(0.0)  # no-op reference
+    from gisthoming.localize import Motion
+
+    rep.localizer.predict(Motion(12.0, None, speed, rep.config.control.forward_speed),
+                          first_frame=False)  # 2 s later
+    after = rep.belief.belief @ rep.belief.distance
     assert after - before == pytest.approx(2.0 * speed, abs=0.02)
 
 
@@ -420,18 +424,21 @@ def test_sent_speed_and_take_state(synthetic_runs: tuple[SyntheticRun, Synthetic
     teach_run, _ = synthetic_runs
     route = _route(teach_run, motion=True)
     rep = Repeater(route)
-    assert rep._progress is not None
+    assert rep.belief is not None
     rep.step(teach_run.frames[0], stamp=0.0)
     rep.sent(0.0)
-    mean = rep._progress.belief @ rep._progress.distance
-    rep._predict(stamp=5.0, travelled=None)  # 5 s later, stopped all along
-    assert rep._progress.belief @ rep._progress.distance == pytest.approx(mean, abs=0.02)
+    mean = rep.belief.belief @ rep.belief.distance
+    from gisthoming.localize import Motion
+
+    rep.localizer.predict(Motion(5.0, None, rep._last_speed, rep.config.control.forward_speed),
+                          first_frame=False)  # 5 s later, stopped all along
+    assert rep.belief.belief @ rep.belief.distance == pytest.approx(mean, abs=0.02)
     for k in range(1, 20):
         rep.step(teach_run.frames[k], travelled=0.05)
     other = Repeater(route, repeat=RepeatConfig(align_px=8))
     other.take_state(rep)
-    assert other._progress is not None
-    np.testing.assert_array_equal(other._progress.belief, rep._progress.belief)
+    assert other.belief is not None
+    np.testing.assert_array_equal(other.belief.belief, rep.belief.belief)
     assert other.segments == rep.segments and other.frame == rep.frame
     with pytest.raises(ValueError):
         other.take_state(Repeater(_route(teach_run, motion=True)))
@@ -445,9 +452,9 @@ def test_non_finite_stamp_or_distance_is_refused_and_changes_nothing(
 
     teach_run, _ = synthetic_runs
     rep = Repeater(_route(teach_run, motion=True))
-    assert rep._progress is not None
-    before = rep._progress.belief.copy()
+    assert rep.belief is not None
+    before = rep.belief.belief.copy()
     with pytest.raises(FrameError, match="must be a finite number"):
         rep.step(teach_run.frames[0], **kwargs)  # type: ignore[arg-type]
-    np.testing.assert_array_equal(rep._progress.belief, before)
+    np.testing.assert_array_equal(rep.belief.belief, before)
     assert rep.frame == 0

@@ -14,7 +14,8 @@ import pytest
 
 from gisthoming.config import ControlConfig, RepeatConfig
 from gisthoming.control import heading_angle, steer
-from gisthoming.repeat import Repeater, RepeatResult, fuse_headings
+from gisthoming.heading import HeadingSearch, weighted_mean_offset
+from gisthoming.repeat import Repeater, RepeatResult
 from gisthoming.route import Route
 from gisthoming.synthetic import SyntheticRun
 from gisthoming.teach import Teacher, teach
@@ -205,23 +206,16 @@ def test_reset(route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) 
 @pytest.mark.parametrize(
     "repeat",
     [
-        RepeatConfig(localize_at="path"),
-        RepeatConfig(refine_heading=False),
-        RepeatConfig(localize_at="path", refine_heading=False),
-        RepeatConfig(fusion="weighted_median"),
-        RepeatConfig(fusion="centre", finish_rule="majority"),
-        RepeatConfig(localize_at="fused"),
-        RepeatConfig(recover=False),
+        RepeatConfig(localization="algorithm2"),
+        RepeatConfig(progress_belief=False),
         RepeatConfig(fusion="weighted_mean"),
         RepeatConfig(heading_similarity="cosine"),
-        RepeatConfig(heading_template="keyframe"),
         RepeatConfig(
-            heading_template="keyframe", heading_similarity="cosine", fusion="weighted_mean",
-            localize_at="path", refine_heading=False, recover=False,
+            heading_similarity="cosine", fusion="weighted_mean", localization="algorithm2",
+            progress_belief=False,
         ),
     ],
-    ids=["path", "thesis-order", "path+thesis-order", "median", "centre", "fused", "no-recover",
-         "mean", "cosine", "keyframe", "thesis"],
+    ids=["algorithm2", "no-belief", "mean", "cosine", "thesis"],
 )
 def test_config_options_run(
     repeat: RepeatConfig, route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
@@ -234,7 +228,7 @@ def test_config_options_run(
     heading = np.array([r.heading_px for r in results])
     truth = F_PX * np.tan(run.yaw)
     assert np.corrcoef(heading, truth)[0, 1] > 0.9
-    if not repeat.refine_heading:
+    if repeat.algorithm2:
         # Algorithm 2's order: the heading comes from the segment before localization.
         for prev, cur in itertools.pairwise(results):
             assert [p.heading_segment for p in cur.paths] == [p.segment for p in prev.paths]
@@ -247,12 +241,10 @@ def test_heading_settings_change_only_the_heading(
     route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
 ) -> None:
     """Localization and confidence come from the keyframes' own searches whatever the heading
-    template and similarity; the heading differs."""
+    similarity; the heading differs."""
     frames = synthetic_runs[1].frames
     default = _run(route, frames)
-    cosine = _run(
-        route, frames, repeat=RepeatConfig(heading_similarity="cosine", heading_template="keyframe")
-    )
+    cosine = _run(route, frames, repeat=RepeatConfig(heading_similarity="cosine"))
     differ = 0
     for a, b in zip(default, cosine, strict=True):
         assert [p.segment for p in a.paths] == [p.segment for p in b.paths]
@@ -264,7 +256,8 @@ def test_heading_settings_change_only_the_heading(
 def test_route_without_heading_templates(synthetic_runs: tuple[SyntheticRun, SyntheticRun]
                                          ) -> None:
     """A route taught with heading_columns=0 (or read from a version-1 file) repeats with its
-    keyframes: the same answers as heading_template="keyframe" on a route with templates."""
+    keyframes: the same localization as a route with templates; the heading comes from the
+    templates where there are any."""
     from gisthoming.config import Config
 
     frames = synthetic_runs[0].frames
@@ -277,10 +270,16 @@ def test_route_without_heading_templates(synthetic_runs: tuple[SyntheticRun, Syn
     )
     repeat = synthetic_runs[1].frames[::4]
     a = _run(plain, repeat)
-    b = _run(full, repeat, repeat=RepeatConfig(heading_template="keyframe"))
-    for ra, rb in zip(a, b, strict=True):
-        assert ra.heading_px == pytest.approx(rb.heading_px, abs=1e-6)
+    b = _run(full, repeat)
+    from gisthoming.evaluation.heading import without_heading_templates
+
+    c = _run(without_heading_templates(full), repeat)
+    differ = 0
+    for ra, rb, rc in zip(a, b, c, strict=True):
         assert [p.segment for p in ra.paths] == [p.segment for p in rb.paths]
+        assert ra.heading_px == pytest.approx(rc.heading_px, abs=1e-6)
+        differ += abs(ra.heading_px - rb.heading_px) > 1e-3
+    assert differ > 0
 
 
 def test_to_dict(on_repeat: list[RepeatResult]) -> None:
@@ -310,48 +309,19 @@ def test_fused_segment_is_median(on_repeat: list[RepeatResult]) -> None:
 # --- fusion rules on hand-made numbers -------------------------------------------------------
 
 
-def _fuse(offsets, weights, at_edge, rule):  # type: ignore[no-untyped-def]
-    return fuse_headings(
-        np.asarray(offsets, float), np.asarray(weights, float), np.asarray(at_edge, bool), rule
-    )
+def _search(offset: float, weight: float) -> HeadingSearch:
+    return HeadingSearch(np.arange(3), np.zeros(3, np.float32), offset, 0.0, weight, False)
 
 
 def test_weighted_mean_is_thesis_formula() -> None:
     offsets, weights = [1.0, 2.0, 10.0], [1.0, 1.0, 2.0]
     want = sum(o * w for o, w in zip(offsets, weights, strict=True)) / sum(weights)
-    assert _fuse(offsets, weights, [False] * 3, "weighted_mean") == pytest.approx(want)
+    searches = [_search(o, w) for o, w in zip(offsets, weights, strict=True)]
+    assert weighted_mean_offset(searches) == pytest.approx(want)
     assert want == pytest.approx(5.75)
-    # at_edge does not matter for the thesis's rule.
-    assert _fuse(offsets, weights, [True, False, True], "weighted_mean") == pytest.approx(5.75)
     # Negative weights count as zero; all-zero weights give zero.
-    assert _fuse([4.0, -8.0], [1.0, -1.0], [False, False], "weighted_mean") == pytest.approx(4.0)
-    assert _fuse([4.0, -8.0], [0.0, 0.0], [False, False], "weighted_mean") == 0.0
-
-
-def test_weighted_median_ignores_edge_paths() -> None:
-    offsets, weights = [-30.0, 2.0, 3.0, 4.0], [5.0, 1.0, 1.0, 1.0]
-    assert _fuse(offsets, weights, [True, False, False, False], "weighted_median") == 3.0
-    # Without the edge flag the heavy path wins the weighted median.
-    assert _fuse(offsets, weights, [False] * 4, "weighted_median") == -30.0
-    # All at the edge: nobody is ignored.
-    assert _fuse(offsets, weights, [True] * 4, "weighted_median") == -30.0
-    # A heavy path pulls the median but not the mean beyond the others.
-    assert _fuse([0.0, 1.0, 5.0], [1.0, 1.0, 10.0], [False] * 3, "weighted_median") == 5.0
-    assert _fuse([0.0, 1.0, 5.0], [3.0, 1.0, 1.0], [False] * 3, "weighted_median") == 0.0
-    # Zero weights: the plain median of the kept paths.
-    assert _fuse([1.0, 2.0, 9.0], [0.0, 0.0, 0.0], [False] * 3, "weighted_median") == 2.0
-
-
-def test_offset_rules_refuse_combined() -> None:
-    """``combined`` needs the curves (heading.combine_searches), not the offsets."""
-    with pytest.raises(ValueError, match="combined"):
-        _fuse([1.0, 2.0], [1.0, 1.0], [False, False], "combined")
-
-
-def test_centre_rule() -> None:
-    assert _fuse([1.0, 2.0, 3.0], [9.0, 0.0, 9.0], [False, True, False], "centre") == 2.0
-    assert _fuse([1.0, 2.0, 3.0, 4.0, 5.0], [1.0] * 5, [False] * 5, "centre") == 3.0
-    assert _fuse([7.0], [0.0], [False], "centre") == 7.0
+    assert weighted_mean_offset([_search(4.0, 1.0), _search(-8.0, -1.0)]) == pytest.approx(4.0)
+    assert weighted_mean_offset([_search(4.0, 0.0), _search(-8.0, 0.0)]) == 0.0
 
 
 # --- real corridor data --------------------------------------------------------------------
@@ -395,7 +365,7 @@ def test_corridor_ref_on_ref_is_monotonic_with_weighted_mean(
 ) -> None:
     results = _run(
         corridor_route, _corridor(shared_dir, "ref"),
-        repeat=RepeatConfig(fusion="weighted_mean", pace_prior=False),
+        repeat=RepeatConfig(fusion="weighted_mean", progress_belief=False),
     )
     for p in range(corridor_route.n_paths):
         segs = _segments(results, p)
@@ -445,11 +415,13 @@ def test_corridor_query_reaches_the_end(
 def test_recovery_is_what_keeps_the_query_on_track(
     corridor_route: Route, shared_dir: Callable[..., Path]
 ) -> None:
-    """Without recovery (the thesis's independent paths) a path loses its place for good (both
-    localizing in the local window, without the pace belief)."""
+    """With Algorithm 2's localization (independent paths, each at its own offset) a path loses
+    its place for good; aligned localization with recovery keeps it (both in the local window,
+    without the pace belief)."""
     frames = _corridor(shared_dir, "query")
-    on = _run(corridor_route, frames, repeat=RepeatConfig(pace_prior=False))
-    off = _run(corridor_route, frames, repeat=RepeatConfig(recover=False, pace_prior=False))
+    on = _run(corridor_route, frames, repeat=RepeatConfig(progress_belief=False))
+    off = _run(corridor_route, frames,
+               repeat=RepeatConfig(localization="algorithm2", progress_belief=False))
     assert on[-1].progress > off[-1].progress
     assert not off[-1].finished
 
@@ -459,21 +431,24 @@ def test_thesis_algorithm_on_the_taught_frames_runs(
 ) -> None:
     """Algorithm 2 as printed (localization at each path's own offset, heading from the previous
     segment, independent paths) stays available and produces sane output."""
-    thesis = RepeatConfig(localize_at="path", refine_heading=False, recover=False)
+    thesis = corridor_route.config.thesis().repeat
     results = _run(corridor_route, _corridor(shared_dir, "ref"), repeat=thesis)
     for r in results:
         _assert_finite(r)
     assert results[0].paths[0].segment == 0
 
 
-@pytest.mark.parametrize("recover", [True, False])
+@pytest.mark.parametrize("localization", ["aligned", "algorithm2"])
 def test_a_lost_path_finds_the_others(
-    recover: bool, route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+    localization: str, route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
 ) -> None:
-    """Put path 1 far behind the other two; recovery brings it to them, independence does not."""
+    """Put path 1 far behind the other two; recovery brings it to them, Algorithm 2's
+    independent paths do not."""
     frames = synthetic_runs[0].frames
     k = len(frames) - 10
-    rep = Repeater(route, repeat=RepeatConfig(recover=recover, pace_prior=False))
+    recover = localization == "aligned"
+    rep = Repeater(route, repeat=RepeatConfig(localization=localization,  # type: ignore[arg-type]
+                                              progress_belief=False))
     place = [int(np.searchsorted(p.start_frames, k, side="right") - 1) for p in route.paths]
     rep.segments = [place[0], 0, place[2]]
     result = rep.step(frames[k])
@@ -499,7 +474,7 @@ def _route_with_motion(frames: list[np.ndarray], rate: float | None, speed: floa
 def test_taught_curvature_and_yaw_per_segment(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:
-    from gisthoming.repeat import segment_curvature, segment_yaw
+    from gisthoming.route import segment_curvature, segment_yaw
 
     route = _route_with_motion(synthetic_runs[0].frames, rate=0.15)
     for p, path in enumerate(route.paths):
@@ -519,3 +494,32 @@ def test_feedforward_adds_the_taught_turn_and_the_thesis_controller_does_not(
     assert with_ff.heading_rad == pytest.approx(thesis.heading_rad)
     assert with_ff.command.angular - thesis.command.angular == pytest.approx(0.5 * 0.3, abs=1e-9)
     assert steer(0.0, ControlConfig(), curvature=10.0).angular == ControlConfig().max_angular
+
+
+def test_thesis_repeater_is_algorithm2_as_printed(
+    route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    """Config.thesis()'s Repeater gives, frame by frame, the segments and per-path offsets of
+    the short algorithm2_step (the thesis's loop body), and the thesis's weighted mean."""
+    from gisthoming.heading import HeadingSearcher, weighted_mean_offset
+    from gisthoming.preprocess import working_image
+    from gisthoming.repeat import algorithm2_step
+
+    thesis = route.config.thesis()
+    rep = Repeater(route, repeat=thesis.repeat, control=thesis.control)
+    searcher = HeadingSearcher(route, thesis.repeat)
+    segments = [0] * route.n_paths
+    moved = 0
+    for frame in synthetic_runs[1].frames[::2]:
+        working, crop = working_image(frame, route.config.image)
+        maps = rep.extractor.maps(working)
+        printed = algorithm2_step(maps, route, segments, searcher)
+        result = rep.step_maps(maps, crop, image_width=frame.shape[1])
+        assert [loc.segment for _, loc in printed] == [p.segment for p in result.paths]
+        for (search, _), path in zip(printed, result.paths, strict=True):
+            assert search.offset / crop.scale == pytest.approx(path.offset_px, abs=1e-3)
+        fused = weighted_mean_offset([search for search, _ in printed]) / crop.scale
+        assert result.heading_px == pytest.approx(fused, abs=1e-3)
+        moved += [loc.segment for _, loc in printed] != segments
+        segments = [loc.segment for _, loc in printed]
+    assert moved > 5

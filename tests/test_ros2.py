@@ -41,9 +41,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from gisthoming.errors import ConfigError, RouteFileError
+from gisthoming.imagemsg import encode_raw
 from gisthoming.repeat import Repeater
 from gisthoming.ros2 import cli as ros2_cli
-from gisthoming.ros2.convert import encode_raw
 from gisthoming.ros2.node import GisthomingNode, sensor_qos
 from gisthoming.routefile import load_route, save_route
 from gisthoming.synthetic import Corridor, CorridorWorld, SyntheticRun, render
@@ -190,7 +190,7 @@ def harness(ros_env: int) -> Iterator[Callable[..., Harness]]:
 
 
 def repeat_params(route: Path, **extra: Any) -> dict[str, Any]:
-    return {"mode": "repeat", "route": str(route), "image_timeout": 1.0, **extra}
+    return {"mode": "repeat", "route": str(route), "safety.frame_timeout_s": 1.0, **extra}
 
 
 # --- repeat mode -----------------------------------------------------------------------------
@@ -243,12 +243,20 @@ def test_following_the_taught_frames_finishes_and_stops(
 def test_lost_when_confidence_is_low(harness: Callable[..., Harness], route_file: Path,
                                      synthetic_runs: tuple[SyntheticRun, SyntheticRun],
                                      ) -> None:  # fmt: skip
-    h = harness(repeat_params(route_file, min_confidence=0.3))
-    assert not h.send(synthetic_runs[0].frames[0])["lost"]
+    h = harness(repeat_params(route_file, **{"safety.min_confidence": 0.3}))
+    first = h.send(synthetic_runs[0].frames[0])
+    assert not first["lost"] and first["action"] == "drive"
     t = time.monotonic()
     black = h.send(np.zeros((240, 320, 3), np.uint8))
-    assert black["lost"] and black["confidence"] == 0.0 and black["blank"]
+    assert black["action"] == "blank" and black["confidence"] == 0.0 and black["blank"]
+    assert not black["lost"]  # a blank frame carries no information; it is not "lost"
     assert (black["linear"], black["angular"]) == (0.0, 0.0)
+    assert h.twist_after(t)[1:] == (0.0, 0.0)
+    # A view that is no taught one (noise) has a low confidence: lost, zero Twist.
+    noise = np.random.default_rng(0).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    t = time.monotonic()
+    lost = h.send(noise)
+    assert lost["lost"] and lost["action"] == "lost" and lost["confidence"] < 0.3
     assert h.twist_after(t)[1:] == (0.0, 0.0)
     assert not h.send(synthetic_runs[0].frames[1])["lost"]
 
@@ -258,7 +266,7 @@ def test_zero_twist_before_the_first_image_and_after_the_timeout(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:  # fmt: skip
     timeout = 0.3
-    h = harness(repeat_params(route_file, image_timeout=timeout))
+    h = harness(repeat_params(route_file, **{"safety.frame_timeout_s": timeout}))
     wait_for(lambda: h.twists, what="a watchdog Twist before any image")
     assert all(x[1:] == (0.0, 0.0) for x in h.twists)
     t_frame = time.monotonic()
@@ -275,11 +283,12 @@ def test_stale_frames_are_dropped(
     harness: Callable[..., Harness], route_file: Path,
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:  # fmt: skip
-    h = harness(repeat_params(route_file, image_timeout=0.5))
+    h = harness(repeat_params(route_file, **{"safety.frame_timeout_s": 0.5}))
     image = synthetic_runs[0].frames[0]
     h.pub.publish(h.image_msg(image, age=2.0))
     wait_for(lambda: h.node.dropped == 1, what="the stale frame to be dropped")
     assert h.status == []
+    assert h.node.loop.summary.actions["stale"] == 1 and h.node.loop.summary.frames == 0
     fresh = h.send(image)
     assert fresh["dropped"] == 1 and fresh["frame"] == 0
 
@@ -310,7 +319,7 @@ def test_only_the_newest_queued_frame_is_processed(
 
 def test_parameters_at_start_and_at_run_time(harness: Callable[..., Harness],
                                              route_file: Path) -> None:  # fmt: skip
-    h = harness(repeat_params(route_file, image_timeout=1,
+    h = harness(repeat_params(route_file, **{"safety.frame_timeout_s": 1},
                               **{"control.gain": 2, "teach.threshold_rad": 0.3}))
     node = h.node
     assert node.config.control.gain == 2.0  # an integer is fine for a float parameter
@@ -322,9 +331,12 @@ def test_parameters_at_start_and_at_run_time(harness: Callable[..., Harness],
     assert not bad.successful and "control.gain" in bad.reason
     fixed = node.set_parameters([Parameter("image.width", value=320)])[0]
     assert not fixed.successful and "image.width" in fixed.reason
-    assert node.set_parameters([Parameter("min_confidence", value=0.5)])[0].successful
-    assert node.min_confidence == 0.5
-    assert not node.set_parameters([Parameter("min_confidence", value=2.0)])[0].successful
+    repeater = node.repeater
+    assert node.set_parameters([Parameter("safety.min_confidence", value=0.5)])[0].successful
+    assert node.min_confidence == 0.5 and node.loop.safety.min_confidence == 0.5
+    assert node.repeater is repeater  # a safety change keeps the Repeater and its state
+    bad = node.set_parameters([Parameter("safety.min_confidence", value=2.0)])[0]
+    assert not bad.successful and "safety.min_confidence" in bad.reason
 
 
 @pytest.mark.parametrize(("params", "error", "match"), [
@@ -335,8 +347,9 @@ def test_parameters_at_start_and_at_run_time(harness: Callable[..., Harness],
     ({"mode": "teach", "teach.threshold_rad": 5.0}, ConfigError, "teach.threshold_rad"),
     ({"mode": "teach", "gist.grid": [6]}, ConfigError, "gist.grid"),
     ({"mode": "teach", "image_transport": "theora"}, ConfigError, "image_transport"),
-    ({"mode": "teach", "image_timeout": 0}, ConfigError, "image_timeout must be > 0"),
-    ({"mode": "teach", "min_confidence": "high"}, ConfigError, "min_confidence must be a number"),
+    ({"mode": "teach", "safety.frame_timeout_s": 0}, ConfigError, "frame_timeout_s must be > 0"),
+    ({"mode": "teach", "safety.min_confidence": "high"}, ConfigError,
+     "safety.min_confidence must be a number"),
     ({"mode": "teach", "image_topic": 7}, ConfigError, "image_topic must be a string"),
     ({"mode": "teach", "motion_topic": "5cmd"}, ConfigError, "motion_topic: '5cmd' is not"),
 ])  # fmt: skip
@@ -479,7 +492,7 @@ def test_gisthoming_ros2_process_teaches_and_saves_on_sigint(
     """``ignored``: started as a shell starts a background job, with SIGINT ignored."""
     out = tmp_path / "proc.route"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gisthoming.ros2.node", "teach", "--route", str(out),
+        [sys.executable, "-m", "gisthoming.ros2.cli", "teach", "--route", str(out),
          "--ros-args", "-r", "/camera/image_raw:=/cam", "-p", "teach.threshold_rad:=0.15"],
         env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         preexec_fn=_ignore_sigint if inherited == "ignored" else None,

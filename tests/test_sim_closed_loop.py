@@ -85,8 +85,7 @@ def test_a_route_taught_by_the_camera_alone_repeats_with_its_pace(
 
 def test_thesis_controller_still_runs(hallway_taught: tuple[Simulator, TeachRun]) -> None:
     sim, taught = hallway_taught
-    thesis = dataclasses.replace(Config().repeat, localize_at="path", refine_heading=False,
-                                 recover=False)
+    thesis = dataclasses.replace(Config().repeat, localization="algorithm2")
     trial = repeat_trial(sim, taught, TrialConfig(lateral_offset_m=0.1, heading_offset_deg=3),
                          seed=1, repeat=thesis)
     assert trial.score.frames > 20

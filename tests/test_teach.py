@@ -279,7 +279,8 @@ def test_visual_turn_rates_give_the_repeat_its_turns(
 ) -> None:
     """With visual turn rates and no speeds, the curvature feed-forward assumes the route is
     repeated at the speed it was taught; without an assumed speed there is none."""
-    from gisthoming.repeat import Repeater, segment_curvature
+    from gisthoming.repeat import Repeater
+    from gisthoming.route import segment_curvature
 
     _, run = synthetic_runs
     teacher = Teacher()

@@ -95,13 +95,13 @@ def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any
     taught, again = _frames(frames)
     cfg = Config()
     fast = _teach_and_repeat(cfg, taught, again, len(again))
-    # The same with recorded motion: the progress belief (repeat.motion_prior) on.
+    # The same with recorded motion: the progress belief (repeat.progress_belief) on.
     moving = _teach_and_repeat(cfg, taught, again, len(again),
                                motion_step_m=5.0 / max(1, len(taught) - 1))
     if not moving["uses_motion"]:
         raise RuntimeError("the benchmark route with recorded motion did not use it")
     # Without any progress belief: the thesis's local window.
-    window = _teach_and_repeat(cfg.replace(**{"repeat.pace_prior": False}), taught, again,
+    window = _teach_and_repeat(cfg.replace(**{"repeat.progress_belief": False}), taught, again,
                                len(again))
     ref_cfg = dataclasses.replace(cfg, gist=GistConfig(mode="exact"))
     ref = _teach_and_repeat(ref_cfg, taught[:: max(1, len(taught) // reference_frames)],
@@ -177,11 +177,11 @@ def format_report(r: dict[str, Any]) -> str:
         f"    reference    median {r['reference_repeat_ms_median']:8.2f} ms  "
         f"(one full-size inverse FFT per filter, {r['reference_frames']} frames)",
         f"    speedup      {r['speedup']:.1f}x",
-        "      (a route without recorded motion: the pace belief, repeat.pace_prior)",
+        "      (a route without recorded motion: the pace belief, repeat.progress_belief)",
         f"    with motion  median {r['repeat_motion_ms_median']:8.2f} ms  "
         "(route with recorded motion: the progress belief)",
         f"    window only  median {r['repeat_window_ms_median']:8.2f} ms  "
-        "(pace_prior off: the local window of Algorithm 2)",
+        "(progress_belief off: the local window of Algorithm 2)",
         f"    stages       working image {s['working_image_ms']:.2f} ms, gist maps "
         f"{s['gist_maps_ms']:.2f} ms, search+localize+control "
         f"{s['search_localize_control_ms']:.2f} ms",

@@ -10,7 +10,6 @@ route file, a per-frame JSON log and a picture.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from numpy.typing import NDArray
 
 from gisthoming.dashboard import dashboard
 from gisthoming.errors import GisthomingError
+from gisthoming.loop import JsonLinesLog, RobotLoop
 from gisthoming.repeat import Repeater
 from gisthoming.routefile import route_size_report, save_route
 from gisthoming.synthetic import CorridorWorld, repeat_run, teach_run
@@ -69,11 +69,13 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: b
     repeater = Repeater(route, repeat=repeat_cfg)
     results = []
     with (out / "repeat.jsonl").open("w") as log:
+        # The recorded repeat run drove on whatever was sent (replay).
+        loop = RobotLoop(repeater, observers=[JsonLinesLog(log)], replay=True)
         for frame in tqdm(again.frames, desc="repeat", disable=quiet or None, leave=False):
-            r = repeater.step(frame)
-            repeater.sent(repeater.config.control.forward_speed)  # the recording drove on
-            results.append(r)
-            log.write(json.dumps(r.to_dict()) + "\n")
+            step = loop.step(frame)
+            assert step.result is not None
+            results.append(step.result)
+        loop.close()
     f = (WIDTH / 2) / math.tan(math.radians(HFOV / 2))
     truth_frame = np.arange(len(results))
     taught_frame = np.array(

@@ -4,11 +4,14 @@ The gist window slides across the current working image; at each left edge its d
 compared with the keyframe by cosine similarity. The offset of the best window from the
 window's taught position is the heading error.
 
-Improvements (see :class:`~gisthoming.config.RepeatConfig`): the comparison may use the
-segment's finer heading template instead of the keyframe, a similarity of the normalised
-horizontal structure instead of the raw cosine (``similarity="normalized"``,
-:meth:`~gisthoming.gist.GistMaps.normalized_curves`), and the paths may be fused by combining
-their similarity curves on a common axis of offsets (:func:`combine_searches`).
+The paths' offsets are fused by the thesis's weighted mean (weights = max - min similarity of
+each search, :func:`weighted_mean_offset`).
+
+Improvements (``RepeatConfig.heading_similarity="normalized"``, ``fusion="combined"``): the
+search compares the segment's finer heading template by the correlation of the normalised
+horizontal structure (:meth:`~gisthoming.gist.GistMaps.normalized_curves`), and the paths'
+similarity curves are combined on a common axis of offsets (:func:`combine_searches`).
+:class:`HeadingSearcher` holds a route's windows and templates and does both kinds of search.
 
 Convention: offsets are in working-image pixels, positive to the right. A positive offset means
 the taught view now appears further right, so the robot must turn right.
@@ -23,7 +26,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from gisthoming.gist import GistMaps
+from gisthoming.config import RepeatConfig
+from gisthoming.gist import GistMaps, normalize_descriptors
+from gisthoming.route import Route
 
 FloatArray = NDArray[np.float32]
 IntArray = NDArray[np.int64]
@@ -231,3 +236,88 @@ def _best(sim: FloatArray, offsets: IntArray) -> HeadingSearch:
             offset += 0.5 * (a - c) / den
     at_edge = best == 0 or best == sim.size - 1
     return HeadingSearch(offsets, sim, offset, peak, weight, at_edge)
+
+
+def weighted_mean_offset(searches: Sequence[HeadingSearch]) -> float:
+    """The thesis's fusion: the paths' offsets weighted by their searches' max - min similarity.
+
+    0 when no search carries any weight (a blank frame).
+    """
+    offsets = np.array([s.offset for s in searches], dtype=np.float64)
+    weights = np.maximum(np.array([s.weight for s in searches], dtype=np.float64), 0.0)
+    if weights.sum() <= 0:
+        return 0.0
+    return float(np.sum(weights * offsets) / np.sum(weights))
+
+
+class HeadingSearcher:
+    """The window searches of a route's paths and their fusion, set up once per route.
+
+    Two searches are made per frame. :meth:`keyframe_searches` is the thesis's (cosine
+    similarity of the keyframes, eq. 3.1): it places the localization windows and gives the
+    confidence. :meth:`heading_searches` is the configured heading search: the same with
+    ``heading_similarity="cosine"``; with ``"normalized"`` the correlation of the normalised
+    horizontal structure against the segments' heading templates (the keyframes for a route
+    taught without them).
+
+    Parameters
+    ----------
+    route : Route
+    repeat : RepeatConfig
+    """
+
+    def __init__(self, route: Route, repeat: RepeatConfig) -> None:
+        cfg = route.config
+        self.route = route
+        self.fusion = repeat.fusion
+        self.similarity = repeat.heading_similarity
+        self.windows: tuple[Window, ...] = path_windows(
+            cfg.image.width, cfg.teach.window[0], cfg.teach.path_offsets, None
+        )
+        templates = all(p.heading_keyframes is not None for p in route.paths)
+        #: Whether the heading search is the keyframe search itself (the thesis's heading).
+        self.uses_keyframes = self.similarity == "cosine"
+        self._columns = cfg.teach.heading_columns if templates else cfg.gist.grid[0]
+        self._templates: list[FloatArray] = []
+        if not self.uses_keyframes:
+            f, rows = cfg.gist.n_filters, cfg.gist.grid[1]
+            for p in route.paths:
+                k = p.heading_keyframes if p.heading_keyframes is not None else p.keyframes
+                self._templates.append(normalize_descriptors(k, f, self._columns, rows))
+
+    def keyframe_searches(
+        self, maps: GistMaps, segments: Sequence[int], paths: Sequence[int] | None = None
+    ) -> list[HeadingSearch]:
+        """The thesis's search of each path's keyframe ``segments[p]`` (or of ``paths`` only)."""
+        chosen = list(range(len(self.windows))) if paths is None else list(paths)
+        return search_headings(
+            maps,
+            [self.route.paths[p].keyframes[segments[p]] for p in chosen],
+            [self.windows[p] for p in chosen],
+        )
+
+    def heading_searches(
+        self, maps: GistMaps, segments: Sequence[int],
+        keyframe_searches: Sequence[HeadingSearch],
+    ) -> list[HeadingSearch]:
+        """The configured heading search of every path against segment ``segments[p]``.
+
+        ``keyframe_searches`` are this frame's keyframe searches of the same segments; with
+        the thesis's heading they are the answer.
+        """
+        if self.uses_keyframes:
+            return list(keyframe_searches)
+        return search_headings(
+            maps,
+            [self._templates[p][i] for p, i in enumerate(segments)],
+            list(self.windows),
+            similarity="normalized",
+            columns=self._columns,
+            transformed=True,
+        )
+
+    def fuse(self, searches: Sequence[HeadingSearch]) -> float:
+        """The paths' searches fused into one offset (working px), by ``repeat.fusion``."""
+        if self.fusion == "combined":
+            return combine_searches(searches).offset
+        return weighted_mean_offset(searches)

@@ -1,19 +1,40 @@
 """Localization along a path with eigensegments (thesis 3.2.2, Algorithm 2).
 
-While repeating, only a local window of segments ``[i - behind, i + ahead]`` around the current
-segment i is compared (thesis: [i-1, i+4]); :func:`localize_global` compares all of them (for
-evaluation and for a robot that does not know where it starts).
+The thesis compares the current descriptor with the eigensegments of a local window of segments
+``[i - 1, i + 4]`` around the current segment i (:func:`local_window`, :func:`localize`), and
+the best reconstruction becomes the current segment. A :class:`Localizer` does this for every
+path of a route, once per frame; :func:`make_localizer` builds the configured one:
+
+* :class:`LocalWindow` -- the thesis's hard choice in the local window of each path (with
+  ``repeat.localization="aligned"``: the paths also look where the other paths are, and move
+  there when their view is reconstructed better, :meth:`LocalWindow.recover`).
+* :class:`BeliefLocalizer` -- ``repeat.progress_belief``: one belief over the taught frames
+  shared by the paths (:class:`~gisthoming.progress.ProgressFilter`), moved by the distance
+  driven (a route that recorded its motion) or at a pace it estimates (a route that did not),
+  and weighed by how well the candidate segments reconstruct each path's view.
+
+Where each path's view is taken from is the :class:`CandidateScorer`'s business: Algorithm 2
+takes the window at the path's own best keyframe offset; ``"aligned"`` compares every
+candidate segment at its own best alignment near the paths' fused heading, shifted by the
+rotation the route was taught with between the current segment and the candidate.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gisthoming.config import RepeatConfig
 from gisthoming.eigensegment import reconstruction_similarity
-from gisthoming.route import PathModel
+from gisthoming.gist import GistMaps
+from gisthoming.heading import HeadingSearch, Window
+from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
+from gisthoming.route import PathModel, Route, segment_yaw
 
 FloatArray = NDArray[np.float32]
 
@@ -44,6 +65,11 @@ class Localization:
         top = np.partition(self.similarity, -2)[-2:]
         return float(top[1] - top[0])
 
+    @property
+    def best(self) -> float:
+        """Similarity of the chosen segment."""
+        return float(self.similarity[self.segment - self.first])
+
 
 def local_window(path: PathModel, current: int, behind: int, ahead: int) -> tuple[int, int]:
     """Segments ``[lo, hi)`` compared around segment ``current`` (clipped to the path)."""
@@ -67,14 +93,8 @@ def localize(
         Extent of the local window.
     """
     lo, hi = local_window(path, current, behind, ahead)
-    sims = reconstruction_similarity(descriptor, path.means[lo:hi], path.components[lo:hi])
-    return Localization(lo + int(np.argmax(sims)), lo, sims)
-
-
-def localize_global(descriptor: FloatArray, path: PathModel) -> Localization:
-    """Best-reconstructing segment among all of the path's segments."""
-    sims = reconstruction_similarity(descriptor, path.means, path.components)
-    return Localization(int(np.argmax(sims)), 0, sims)
+    return _best(lo, reconstruction_similarity(descriptor, path.means[lo:hi],
+                                               path.components[lo:hi]))
 
 
 def keyframe_similarity(descriptor: FloatArray, path: PathModel) -> NDArray[np.float64]:
@@ -87,3 +107,320 @@ def keyframe_similarity(descriptor: FloatArray, path: PathModel) -> NDArray[np.f
         return np.zeros(path.n_segments)
     return (path.keyframes.astype(np.float64) @ descriptor.astype(np.float64)) / n
 
+
+def _best(lo: int, sims: NDArray[np.float64]) -> Localization:
+    return Localization(lo + int(np.argmax(sims)), lo, sims)
+
+
+class CandidateScorer:
+    """Scores candidate segments of a path against the current view.
+
+    Parameters
+    ----------
+    route : Route
+    windows : sequence of Window
+        The paths' gist windows (:class:`~gisthoming.heading.HeadingSearcher`).
+    repeat : RepeatConfig
+        ``localization``, ``align_px``, ``window_behind`` / ``window_ahead``.
+    px_per_rad : float
+        Working-image pixels per radian of rotation (the rotation prior of ``"aligned"``).
+    """
+
+    def __init__(self, route: Route, windows: Sequence[Window], repeat: RepeatConfig,
+                 px_per_rad: float) -> None:
+        self.route = route
+        self.windows = tuple(windows)
+        self.behind, self.ahead = repeat.window_behind, repeat.window_ahead
+        self.aligned = not repeat.algorithm2
+        self.align_px = repeat.align_px
+        # The taught heading at each segment's start, in working px (zeros without motion).
+        self._yaw_px = [segment_yaw(route, p) * px_per_rad for p in range(route.n_paths)]
+
+    def window_lefts(self, keyframe_searches: Sequence[HeadingSearch], fused: float
+                     ) -> list[int]:
+        """Where each path's localization window sits (left edges, working px).
+
+        Algorithm 2: at the path's own best keyframe offset. ``"aligned"``: at the paths'
+        fused offset, the rotation common to all of them (forward motion pushes the side
+        windows' own best offsets outwards, which biases localization backwards).
+        """
+        out = []
+        for w, search in zip(self.windows, keyframe_searches, strict=True):
+            shift = fused if self.aligned else search.offset
+            out.append(int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1])))
+        return out
+
+    def score(self, maps: GistMaps, p: int, i: int, left: int,
+              span: tuple[int, int] | None = None) -> Localization:
+        """Reconstruction similarity of path p's view (its window at ``left``) for candidates.
+
+        The candidates are segments ``span`` ``[lo, hi)``, by default the local window around
+        segment i. ``"aligned"``: every candidate is compared at its own best alignment (found
+        by its keyframe) within ``align_px`` of where it should appear: at ``left``, shifted by the
+        rotation taught between segment i and the candidate when the candidate lies in the
+        local window around i.
+        """
+        path, w = self.route.paths[p], self.windows[p]
+        lo, hi = span if span is not None else local_window(path, i, self.behind, self.ahead)
+        if not self.aligned:
+            d = maps.descriptor(left, w.width)
+            return _best(lo, reconstruction_similarity(d, path.means[lo:hi],
+                                                       path.components[lo:hi]))
+        # A segment taught facing further left appears further left. Only within the local
+        # window around i: the fused heading was measured against segment i's keyframe, so
+        # for a far candidate (where the belief also holds mass) the robot is not near i if
+        # that candidate is right.
+        yaw = self._yaw_px[p]
+        near_lo, near_hi = local_window(path, i, self.behind, self.ahead)
+        seg = np.arange(lo, hi)
+        near = (seg >= near_lo) & (seg < near_hi)
+        centres = float(left) - np.where(near, yaw[lo:hi] - yaw[i], 0.0)
+        first, last = int(w.search_lefts[0]), int(w.search_lefts[-1])
+        centres = np.clip(np.round(centres), first, last).astype(np.int64)
+        r = self.align_px
+        lefts = np.arange(max(first, int(centres.min()) - r), min(last, int(centres.max()) + r) + 1)
+        sims = maps.similarity_curves(path.keyframes[lo:hi], lefts, w.width)
+        sims = np.where(np.abs(lefts[None, :] - centres[:, None]) > r, -np.inf, sims)
+        best = maps.descriptors(lefts[np.argmax(sims, axis=1)], w.width)
+        return _best(lo, reconstruction_similarity(best, path.means[lo:hi],
+                                                   path.components[lo:hi]))
+
+
+@dataclass(frozen=True)
+class Motion:
+    """What the robot did since the last frame, for the progress belief.
+
+    Attributes
+    ----------
+    stamp : float or None
+        This frame's capture time, seconds.
+    travelled : float or None
+        Distance driven since the last frame as measured by the caller (odometry), metres;
+        for a route without recorded motion the nominal number of taught frames moved.
+    speed : float
+        Forward speed (m/s) the robot was last sent.
+    full_speed : float
+        ``control.forward_speed``: the speed at which a route without recorded motion is
+        repeated at its taught pace.
+    """
+
+    stamp: float | None
+    travelled: float | None
+    speed: float
+    full_speed: float
+
+
+class Localizer(Protocol):
+    """Places every path of a route along it, once per frame."""
+
+    description: str
+
+    def reset(self, segments: Sequence[int], anywhere: bool) -> None:
+        """Start again at ``segments`` (one per path), or anywhere along the route."""
+
+    def predict(self, motion: Motion, first_frame: bool) -> None:
+        """Account for the robot's motion since the last frame."""
+
+    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int]
+                 ) -> list[Localization]:
+        """Each path's localization, from its current segment and window position."""
+
+
+class LocalWindow:
+    """The thesis's localization: the best segment of each path's local window.
+
+    With ``recover`` each path also scores the local window around every other path's place
+    when they disagree by more than a window's span of taught frames, and moves there if its
+    own view is reconstructed better (an independent path that lost its place never finds it
+    again inside its own window, the thesis's tight-course failure).
+    """
+
+    def __init__(self, route: Route, scorer: CandidateScorer, recover: bool) -> None:
+        self.route, self.scorer, self.recover_paths = route, scorer, recover
+        self.description = (f"local window of segments [i-{scorer.behind}, i+{scorer.ahead}]"
+                            + ("" if recover else ", independent paths"))
+        span = scorer.behind + scorer.ahead + 1
+        per_segment = float(np.median([route.n_frames / p.n_segments for p in route.paths]))
+        self._tolerance = max(1.0, span * per_segment)
+
+    def reset(self, segments: Sequence[int], anywhere: bool) -> None:
+        """Nothing to reset: the state is the paths' segments."""
+
+    def predict(self, motion: Motion, first_frame: bool) -> None:
+        """The local window does not use the motion."""
+
+    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int]
+                 ) -> list[Localization]:
+        """Each path's best segment in its local window (then :meth:`recover`)."""
+        locs = [self.scorer.score(maps, p, i, left)
+                for p, (i, left) in enumerate(zip(segments, lefts, strict=True))]
+        return self.recover(locs, maps, lefts) if self.recover_paths else locs
+
+    def recover(self, locs: list[Localization], maps: GistMaps, lefts: Sequence[int]
+                ) -> list[Localization]:
+        """Let each path also look where the other paths are (positions in taught frames)."""
+        paths = self.route.paths
+        if len(paths) < 2:
+            return locs
+        pos = [int(p.start_frames[loc.segment]) for p, loc in zip(paths, locs, strict=True)]
+        out = list(locs)
+        for p, path in enumerate(paths):
+            best = out[p]
+            for q in range(len(paths)):
+                if q == p or abs(pos[q] - pos[p]) <= self._tolerance:
+                    continue
+                seg = int(np.searchsorted(path.start_frames, pos[q], side="right") - 1)
+                alt = self.scorer.score(maps, p, seg, lefts[p])
+                if alt.best > best.best:
+                    best = alt
+            out[p] = best
+        return out
+
+
+class BeliefLocalizer:
+    """Localization through one progress belief over the taught frames, shared by the paths.
+
+    Parameters
+    ----------
+    route : Route
+    scorer : CandidateScorer
+    repeat : RepeatConfig
+        ``motion_noise``, ``pace_range``, ``pace_change``, ``view_spread_rad``.
+    distance : ndarray, shape (N,), or None
+        Taught distance of each frame (:func:`~gisthoming.progress.taught_distance`); None
+        for a route that recorded no motion: the belief then spaces the frames one unit apart
+        and estimates the pace (:func:`~gisthoming.progress.pace_filter`).
+    """
+
+    def __init__(self, route: Route, scorer: CandidateScorer, repeat: RepeatConfig,
+                 distance: NDArray[np.float64] | None) -> None:
+        self.route, self.scorer = route, scorer
+        self.spread = repeat.view_spread_rad
+        self.estimates_pace = distance is None
+        stamps = np.asarray(route.motion.timestamps, dtype=np.float64)
+        self._frame_period = 0.0  # the taught frame period (0: unknown)
+        if distance is not None:
+            self.filter = ProgressFilter(distance, repeat.motion_noise)
+            self._frame_period = float(np.median(np.diff(stamps)))
+            self.description = "progress belief moved by the distance driven"
+        else:
+            self.filter = pace_filter(route.n_frames, repeat.motion_noise, repeat.pace_range,
+                                      repeat.pace_change)
+            if stamps.size == route.n_frames and np.isfinite(stamps).all():
+                period = float(np.median(np.diff(stamps)))
+                self._frame_period = period if period > 0 else 0.0
+            r = repeat.pace_range
+            self.description = (f"progress belief at about one taught frame per frame, pace "
+                                f"{1 / r:.2g}x to {r:.3g}x estimated from the views")
+        self._last_stamp: float | None = None
+        self._centre = route.n_paths // 2
+
+    def reset(self, segments: Sequence[int], anywhere: bool) -> None:
+        """Spread the belief evenly over the centre path's local window around its segment."""
+        path = self.route.paths[self._centre]
+        lo, hi = local_window(path, segments[self._centre], self.scorer.behind,
+                              self.scorer.ahead)
+        ends = np.append(path.start_frames, self.route.n_frames)
+        self.filter.reset((0, self.route.n_frames) if anywhere else (int(ends[lo]), int(ends[hi])))
+        self._last_stamp = None
+
+    def predict(self, motion: Motion, first_frame: bool) -> None:
+        """Move the belief by the distance driven since the last frame.
+
+        Measured (``motion.travelled``), or the speed last sent times the time between the
+        stamps (the taught frame period without stamps). For a route without recorded motion:
+        about one taught frame per frame while the robot was sent full speed, scaled by the
+        time between frames over the taught frame period where both are known.
+        """
+        travelled = motion.travelled
+        if self.estimates_pace and travelled is None:
+            frames = 1.0
+            if (motion.stamp is not None and self._last_stamp is not None
+                    and self._frame_period > 0):
+                frames = max(0.0, motion.stamp - self._last_stamp) / self._frame_period
+            full = max(motion.full_speed, 1e-9)
+            travelled = frames * min(1.0, max(0.0, motion.speed) / full)
+        elif travelled is None:
+            dt = self._frame_period
+            if motion.stamp is not None and self._last_stamp is not None:
+                dt = max(0.0, motion.stamp - self._last_stamp)
+            travelled = motion.speed * dt
+        if motion.stamp is not None:
+            self._last_stamp = float(motion.stamp)
+        if not first_frame or travelled != 0.0:
+            self.filter.predict(float(travelled))
+
+    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int]
+                 ) -> list[Localization]:
+        """Weigh the belief by every path's view; each path answers where the belief is.
+
+        Each path scores its local window and every segment where the belief holds mass
+        (:meth:`~gisthoming.progress.ProgressFilter.support`). With ``a_s`` the angle between
+        the path's view and segment s's reconstruction and ``a`` the smallest of them, segment
+        s's log-likelihood is ``-(a_s^2 - a^2) / (2 max(view_spread_rad, a)^2)``: a view that
+        no candidate explains well (other light, an obstacle) tells them apart less surely.
+        The belief is weighed by the mean over paths of the log-likelihood of the segment each
+        taught frame lies in; each path answers with the segment holding the median of the
+        local window that holds most of the belief
+        (:meth:`~gisthoming.progress.ProgressFilter.window_median`).
+        """
+        filt, scorer = self.filter, self.scorer
+        a, b = filt.support()
+        frames = np.arange(a, b)
+        ll = np.zeros(b - a)
+        scored = []
+        for p, path in enumerate(self.route.paths):
+            seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
+            lo, hi = local_window(path, segments[p], scorer.behind, scorer.ahead)
+            lo, hi = min(lo, int(seg_of[0])), max(hi, int(seg_of[-1]) + 1)
+            loc = scorer.score(maps, p, segments[p], lefts[p], span=(lo, hi))
+            angle = np.arccos(np.clip(loc.similarity, -1.0, 1.0))
+            least = float(angle.min())
+            path_ll = -(angle**2 - least**2) / (2 * max(self.spread, least) ** 2)
+            inside = (seg_of >= lo) & (seg_of < hi)
+            ll += np.where(inside, path_ll[np.clip(seg_of - lo, 0, hi - lo - 1)], path_ll.min())
+            scored.append(loc)
+        filt.update(ll / self.route.n_paths, a)
+        bins = self.route.paths[self._centre].start_frames
+        median = filt.window_median(bins, scorer.behind + scorer.ahead + 1)
+        return [Localization(int(np.searchsorted(path.start_frames, median, side="right") - 1),
+                             loc.first, loc.similarity)
+                for path, loc in zip(self.route.paths, scored, strict=True)]
+
+    @property
+    def spread_m(self) -> float | None:
+        """Standard deviation of the belief in metres of taught distance (None: pace belief)."""
+        return None if self.estimates_pace else self.filter.spread_m
+
+    @property
+    def pace(self) -> float | None:
+        """The believed pace, taught frames per nominal step (None with known distances)."""
+        return self.filter.rate if self.estimates_pace else None
+
+    @property
+    def pace_at_limit(self) -> bool:
+        """Most of the pace belief sits at the slowest or fastest pace it allows."""
+        r = self.filter.rate_belief
+        return bool(self.estimates_pace and r.size > 1 and max(r[0], r[-1]) > 0.5)
+
+
+def make_localizer(route: Route, scorer: CandidateScorer, repeat: RepeatConfig
+                   ) -> LocalWindow | BeliefLocalizer:
+    """The configured localizer for ``route``.
+
+    With ``repeat.progress_belief``: the belief by distance for a route that recorded its
+    motion (speeds and stamps), the pace belief for one that recorded no speeds; else (the
+    thesis) the local window, with recovery unless ``localization="algorithm2"``.
+    """
+    if repeat.progress_belief and route.n_frames > 1:
+        distance = taught_distance(route.motion.timestamps, route.motion.forward_speed)
+        if distance is not None and distance.size == route.n_frames:
+            return BeliefLocalizer(route, scorer, repeat, distance)
+        if distance is None:
+            return BeliefLocalizer(route, scorer, repeat, None)
+    return LocalWindow(route, scorer, recover=not repeat.algorithm2)
+
+
+def px_per_radian(image_width: int, hfov_deg: float) -> float:
+    """Working-image pixels per radian of rotation for a camera of ``hfov_deg``."""
+    return image_width / math.radians(hfov_deg)

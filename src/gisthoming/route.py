@@ -225,3 +225,60 @@ class Route:
     def segments(self) -> tuple[int, ...]:
         """Number of segments of each path."""
         return tuple(p.n_segments for p in self.paths)
+
+
+# --- the taught motion, per segment ----------------------------------------------------------
+
+MIN_TAUGHT_SPEED = 0.02
+"""m/s: taught frames slower than this give no curvature (turning on the spot)."""
+
+
+def segment_curvature(
+    route: Route, p: int, assumed_speed: float | None = None
+) -> NDArray[np.float64]:
+    """Mean taught curvature (1/m, positive = left) of each segment of path ``p``.
+
+    From the route's recorded motion: ``turn_rate / forward_speed`` over the segment's frames
+    (frames slower than :data:`MIN_TAUGHT_SPEED` or without recorded motion are left out); 0
+    for a segment with no usable frame, so a route without motion steers on the heading alone.
+    ``assumed_speed`` (m/s) stands in for a speed the route did not record where it knows the
+    turn rate (a camera-only route with visual turn rates, ``teach.visual_rotation``).
+
+    Returns
+    -------
+    ndarray, shape (n_segments,)
+    """
+    motion, path = route.motion, route.paths[p]
+    speed = np.asarray(motion.forward_speed, dtype=np.float64)
+    if assumed_speed is not None:
+        speed = np.where(np.isfinite(speed), speed, float(assumed_speed))
+    ok = np.isfinite(speed) & np.isfinite(motion.turn_rate) & (np.abs(speed) >= MIN_TAUGHT_SPEED)
+    per_frame = np.where(ok, np.asarray(motion.turn_rate) / np.where(ok, speed, 1.0), 0.0)
+    bounds = np.append(path.start_frames, route.n_frames)
+    out = np.zeros(path.n_segments)
+    for i in range(path.n_segments):
+        a, b = int(bounds[i]), int(bounds[i + 1])
+        if ok[a:b].any():
+            out[i] = float(per_frame[a:b][ok[a:b]].mean())
+    return out
+
+
+def segment_yaw(route: Route, p: int) -> NDArray[np.float64]:
+    """Taught heading (rad, positive = left, 0 at the first frame) at each segment's start.
+
+    Integrated from the route's recorded turn rates and timestamps; zeros where either is
+    unknown (so a route without recorded motion gets no rotation prior).
+
+    Returns
+    -------
+    ndarray, shape (n_segments,)
+    """
+    motion = route.motion
+    dt = np.diff(np.asarray(motion.timestamps, dtype=np.float64), prepend=np.nan)
+    rate = np.asarray(motion.turn_rate, dtype=np.float64)
+    # The turn rate of frame k-1 acts until frame k.
+    step = np.where(np.isfinite(dt) & (dt > 0) & np.isfinite(np.roll(rate, 1)),
+                    dt * np.roll(rate, 1), 0.0)
+    if len(step):
+        step[0] = 0.0
+    return np.asarray(np.cumsum(step)[route.paths[p].start_frames], dtype=np.float64)

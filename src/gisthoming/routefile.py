@@ -82,7 +82,7 @@ import numpy as np
 from numpy.lib import format as npy_format
 from numpy.typing import NDArray
 
-from gisthoming.config import Config
+from gisthoming.config import Config, upgrade_config_dict
 from gisthoming.errors import ConfigError, RouteError, RouteFileError
 from gisthoming.route import PathModel, Route, TaughtMotion
 
@@ -362,7 +362,8 @@ def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
         if version == 1 and isinstance(data.get("teach"), dict):
             # Version 1 predates heading templates: such a route has none.
             data = {**data, "teach": {"heading_columns": 0, **data["teach"]}}
-        config = Config.from_dict(data)
+        # Repeat-time options of earlier versions map onto this version's (or are dropped).
+        config = Config.from_dict(upgrade_config_dict(data))
     except (ConfigError, TypeError, ValueError, AttributeError) as exc:
         raise _fail(path, f"invalid configuration in header ({exc})") from exc
     size, paths = header["input_size"], header["paths"]

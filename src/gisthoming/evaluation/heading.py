@@ -17,25 +17,25 @@ Methods (one pass over the pairs):
 ``gisthoming``
     A one-frame route taught from the reference image with the default
     :class:`~gisthoming.config.Config`; ``Repeater(route).step(query).heading_px`` (defaults:
-    ``heading_template="fine"``, ``heading_similarity="normalized"``, fusion ``combined``,
-    ``localize_at="aligned"``, ``refine_heading=True``, ``recover=True``).
+    ``heading_similarity="normalized"`` against the heading templates, fusion ``combined``,
+    ``localization="aligned"``).
 ``gisthoming-path0``, ``gisthoming-path1``, ``gisthoming-path2``
     The same step's per-path ``offset_px`` (paths in ``teach.path_offsets`` order: left,
     centre, right window).
 ``gisthoming-thesis``
-    The thesis: heading from the keyframes (``heading_template="keyframe"``) by cosine
-    similarity, fusion ``weighted_mean``, and Algorithm 2's ``localize_at="path"``,
-    ``refine_heading=False``, ``recover=False``.
+    The thesis: heading from the keyframes by cosine similarity
+    (``heading_similarity="cosine"``), fusion ``weighted_mean``, and Algorithm 2's localization
+    (``localization="algorithm2"``).
 ``gisthoming-cosine``
-    The defaults with the thesis's heading (``heading_template="keyframe"``,
-    ``heading_similarity="cosine"``, fusion ``weighted_mean``): gisthoming before the heading
-    improvements.
+    The defaults with the thesis's heading (``heading_similarity="cosine"``, fusion
+    ``weighted_mean``): gisthoming before the heading improvements.
 ``gisthoming-keyframe``
-    The defaults with ``heading_template="keyframe"``: the normalised similarity and combined
-    curves on the 6-column keyframes (what a route taught with ``heading_columns=0`` gets).
-``gisthoming-mean``, ``gisthoming-median``
-    The defaults with fusion ``weighted_mean`` / ``weighted_median`` of the paths' peaks
-    instead of the combined curve.
+    The defaults on the route without its heading templates (as taught with
+    ``teach.heading_columns=0``): the normalised similarity and combined curves on the
+    6-column keyframes.
+``gisthoming-mean``
+    The defaults with fusion ``weighted_mean`` of the paths' peaks instead of the combined
+    curve.
 ``orb-histogram``, ``ncc-thumbnail``
     See :mod:`~gisthoming.evaluation.heading_baselines`.
 
@@ -64,6 +64,7 @@ from gisthoming.evaluation.metrics import json_safe, select_methods
 from gisthoming.gist import GistExtractor
 from gisthoming.preprocess import working_image
 from gisthoming.repeat import Repeater
+from gisthoming.route import Route
 from gisthoming.teach import Teacher
 
 FloatArray = NDArray[np.float64]
@@ -294,7 +295,6 @@ def method_names(n_paths: int) -> list[str]:
         "gisthoming-cosine",
         "gisthoming-keyframe",
         "gisthoming-mean",
-        "gisthoming-median",
         "orb-histogram",
         "ncc-thumbnail",
     ]
@@ -370,18 +370,12 @@ def evaluate_heading(
         tol = float(tolerance_px)
 
     cfg = Config() if config is None else config
-    cosine = dataclasses.replace(
-        cfg.repeat, heading_template="keyframe", heading_similarity="cosine",
-        fusion="weighted_mean",
-    )  # fmt: skip
+    cosine = dataclasses.replace(cfg.repeat, heading_similarity="cosine", fusion="weighted_mean")
     variants = {
-        "gisthoming-thesis": dataclasses.replace(
-            cosine, localize_at="path", refine_heading=False, recover=False
-        ),
+        "gisthoming-thesis": dataclasses.replace(cosine, localization="algorithm2"),
         "gisthoming-cosine": cosine,
-        "gisthoming-keyframe": dataclasses.replace(cfg.repeat, heading_template="keyframe"),
+        "gisthoming-keyframe": cfg.repeat,  # on the route without its heading templates
         "gisthoming-mean": dataclasses.replace(cfg.repeat, fusion="weighted_mean"),
-        "gisthoming-median": dataclasses.replace(cfg.repeat, fusion="weighted_median"),
     }
     n_paths = len(cfg.teach.path_offsets)
     try:
@@ -429,7 +423,8 @@ def evaluate_heading(
                 if f"gisthoming-path{p}" in est:
                     est[f"gisthoming-path{p}"].append(path.offset_px)
         for name, rcfg in variants.items():
-            r = Repeater(route, repeat=rcfg, control=cfg.control).step_maps(
+            used = without_heading_templates(route) if name == "gisthoming-keyframe" else route
+            r = Repeater(used, repeat=rcfg, control=cfg.control).step_maps(
                 maps, crop, image_width=width
             )
             est[name].append(r.heading_px)
@@ -462,10 +457,8 @@ def evaluate_heading(
             "route": "one-frame route taught from the reference image with the "
             "configuration under 'config'" + (" (the defaults)" if config is None else ""),
             DEFAULT_METHOD: "Repeater(route).step(query).heading_px, the config's repeat settings "
-            f"(heading_template={cfg.repeat.heading_template}, "
-            f"heading_similarity={cfg.repeat.heading_similarity}, fusion={cfg.repeat.fusion}, "
-            f"localize_at={cfg.repeat.localize_at}, "
-            f"refine_heading={cfg.repeat.refine_heading}, recover={cfg.repeat.recover}; "
+            f"(heading_similarity={cfg.repeat.heading_similarity}, fusion={cfg.repeat.fusion}, "
+            f"localization={cfg.repeat.localization}; "
             f"teach.heading_columns={cfg.teach.heading_columns})",
             "gisthoming-pathN": "the same step's paths[N].offset_px; path offsets "
             f"{list(cfg.teach.path_offsets)} working px",
@@ -546,3 +539,10 @@ def plot_heading(result: HeadingEvaluation, path: str | Path) -> None:
     finally:
         plt.close(fig)
         tmp.unlink(missing_ok=True)
+
+
+def without_heading_templates(route: Route) -> Route:
+    """``route`` as if taught with ``teach.heading_columns=0`` (no heading templates)."""
+    config = route.config.replace(**{"teach.heading_columns": 0})
+    paths = tuple(dataclasses.replace(p, heading_keyframes=None) for p in route.paths)
+    return dataclasses.replace(route, config=config, paths=paths)

@@ -10,7 +10,7 @@ Methods (all in one pass over the query frames):
     The route taught with the default :class:`~gisthoming.config.Config` (only the threshold
     may change), repeated by a :class:`~gisthoming.repeat.Repeater` with its defaults. Folders
     of images record no motion, so the Repeater keeps its pace belief
-    (``repeat.pace_prior``, :func:`~gisthoming.progress.pace_filter`): each query frame is
+    (``repeat.progress_belief``, :func:`~gisthoming.progress.pace_filter`): each query frame is
     expected to move about one reference frame, at a pace between 0.8x and 1.25x (by default)
     that the views estimate along with the place. *Tracking* starts at segment 0; *global*
     starts with the belief spread over the whole route
@@ -23,7 +23,7 @@ Methods (all in one pass over the query frames):
     *Global*: for every path, the query's descriptor at the path's taught window position is
     compared with the eigensegments of **all** segments
     (:func:`~gisthoming.localize.localize_global`). *Tracking*: a Repeater without the pace
-    belief (``pace_prior=False``: local window [i-1, i+4], heading search, aligned
+    belief (``progress_belief=False``: local window [i-1, i+4], heading search, aligned
     localization, recovery), from segment 0.
 ``keyframe``
     The default route's keyframes compared directly by cosine similarity
@@ -34,7 +34,7 @@ Methods (all in one pass over the query frames):
     reference frames prev-2 .. prev+10 of the previous answer.
 ``gisthoming-constant-speed``
     Folders of images record no motion, so ``gisthoming`` localizes by the views alone. A robot
-    knows how far it drove (``repeat.motion_prior``, :mod:`~gisthoming.progress`). This method
+    knows how far it drove (``repeat.progress_belief``, :mod:`~gisthoming.progress`). This method
     assumes what such a robot would know if both runs were driven at one constant speed and
     frame rate over the same stretch: the route is taught with one unit of distance per
     reference frame, and every query frame drives ``(N_ref - 1) / (N_query - 1)`` units.
@@ -377,7 +377,7 @@ def evaluate_localization(
         ``teach.threshold_rad`` of every taught route (default: the Config's, 0.1 rad).
     config : Config, optional
         What every method starts from (default ``Config()``); the methods then change only
-        what they name (``teach.n_components``, ``repeat.pace_prior``).
+        what they name (``teach.n_components``, ``repeat.progress_belief``).
     methods : sequence of str, optional
         Names from :data:`METHODS` to run and report (default: all); the others are not
         computed.
@@ -421,7 +421,7 @@ def evaluate_localization(
         taught[k] = _teach(reference.images, base.replace(**{"teach.n_components": k}))
     timings["teach"] = time.perf_counter() - t0
     default_k = base.teach.n_components
-    frame_by_frame = base.replace(**{"repeat.pace_prior": False})
+    frame_by_frame = base.replace(**{"repeat.progress_belief": False})
     droute, dused = taught[default_k]
     runs = [_route_run(name, *taught[k], frame_by_frame)
             for name, k in EIGENSEGMENT_COMPONENTS.items() if k in taught]
@@ -586,15 +586,15 @@ def evaluate_localization(
         "frames) compared, frame by frame; eigensegments with the query's descriptor at each "
         "path's taught window position",
         "gisthoming": "gisthoming.repeat.Repeater with its defaults and its pace belief "
-        "(repeat.pace_prior: one reference frame per query frame at a pace of "
+        "(repeat.progress_belief: one reference frame per query frame at a pace of "
         f"1/{cfg.repeat.pace_range:g} to {cfg.repeat.pace_range:g} estimated from the views, "
         f"pace_change {cfg.repeat.pace_change:g}); tracking "
         "from segment 0, global from the belief spread over the whole route "
         "(reset(anywhere=True))",
         "tracking": {
-            "eigensegment methods": "gisthoming.repeat.Repeater with pace_prior=false from "
+            "eigensegment methods": "gisthoming.repeat.Repeater with progress_belief=false from "
             f"segment 0 (local window [i-{behind}, i+{ahead}], "
-            f"localize_at={cfg.repeat.localize_at})",
+            f"localization={cfg.repeat.localization})",
             "keyframe": f"arg max over segments [i-{behind}, i+{ahead}] around each path's "
             "previous answer, from segment 0",
             "thumbnail-sad": f"arg min over reference frames prev-{baselines.TRACK_BEHIND} .. "

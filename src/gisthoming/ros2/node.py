@@ -7,7 +7,8 @@ Modes (parameter ``mode``):
   atomically to the ``route`` parameter's path and answers with the segment counts and bytes.
   Teaching goes on after a save; a later save writes the longer route. It also subscribes to
   the ``geometry_msgs/msg/Twist`` on ``motion_topic`` (``/cmd_vel``: what the teleop drives the
-  robot with) and records with each frame the last command received within ``image_timeout``
+  robot with) and records with each frame the last command received within
+  ``safety.frame_timeout_s``
   (zero once commands stop coming), so the route knows how it was driven: its repeat then
   moves its belief by the distance driven and steers turns with the taught curvature. Without
   any command the route is camera-only (frames and stamps) and repeats with the pace belief.
@@ -15,31 +16,33 @@ Modes (parameter ``mode``):
   ``geometry_msgs/msg/Twist`` on ``/cmd_vel`` (``linear.x`` = forward speed, ``angular.z`` =
   steering, positive = left, REP 103) and a status on ``/gisthoming/status``.
 
-Safety in repeat mode: the Twist is zero when the route is finished, when the frame's confidence
-is below ``min_confidence`` ("lost"), and, from a steady-clock timer, whenever no fresh image
-was accepted for ``image_timeout`` seconds (also before the first image). A frame whose header
-stamp is older than ``image_timeout`` by the node's clock is dropped (a zero stamp is taken as
-fresh); the subscription keeps only the newest frame (sensor-data QoS, depth 1; best effort
-unless ``image_reliability`` is ``reliable``), so frames that queue while one is processed are
-skipped, never driven on late. The node publishes a zero
-Twist when it shuts down.
+Safety in repeat mode is the robot loop's (:class:`gisthoming.loop.RobotLoop`, the same as the
+command line's and the simulator's): the Twist is zero when the route is finished, when the frame
+is blank, when its confidence is below ``safety.min_confidence`` ("lost"), when its header stamp
+is older than ``safety.frame_timeout_s`` by the node's clock (the frame is dropped; a zero stamp
+is taken as fresh), and, from a steady-clock timer, whenever no fresh image was accepted for
+``safety.frame_timeout_s`` seconds (also before the first image). The subscription keeps only
+the newest frame (sensor-data QoS, depth 1; best effort unless ``image_reliability`` is
+``reliable``), so frames that queue while one is processed are skipped, never driven on late.
+The node publishes a zero Twist when it shuts down.
 
-Progress along the route (``repeat.motion_prior``, routes that recorded their motion): the
+Progress along the route (``repeat.progress_belief``, routes that recorded their motion): the
 Repeater gets each frame's header stamp and the forward speed the node actually sent (zero
 while it holds the robot still), so its belief moves by that speed times the time between
-stamps. For a route without recorded motion (``repeat.pace_prior``) the belief moves about one
+stamps. For a route without recorded motion the belief moves about one
 taught frame per frame while the node drives (scaled by the time between stamps over the
 taught frame period where the route kept timestamps) at a pace it estimates; the start-up log
 line says which.
 
 Status (``std_msgs/msg/String``, one JSON object per processed frame). Repeat mode::
 
-    {"mode": "repeat", "frame": 12, "stamp": 1712.5, "segment": 3, "segments": [3, 3, 4],
-     "progress": 0.25, "heading_px": 4.2, "heading_rad": 0.0131, "confidence": 0.83,
-     "spread_m": 0.12, "finished": false, "lost": false, "blank": false, "linear": 0.3,
-     "angular": -0.0131, "processing_ms": 4.1, "dropped": 0}
+    {"mode": "repeat", "frame": 12, "stamp": 1712.5, "action": "drive", "segment": 3,
+     "segments": [3, 3, 4], "progress": 0.25, "heading_px": 4.2, "heading_rad": 0.0131,
+     "confidence": 0.83, "spread_m": 0.12, "finished": false, "lost": false, "blank": false,
+     "linear": 0.3, "angular": -0.0131, "processing_ms": 4.1, "dropped": 0}
 
-``frame`` counts the frames the route follower processed, ``stamp`` is the image's header stamp
+``frame`` counts the frames the route follower processed, ``action`` is the robot loop's
+(drive, finished, blank, lost), ``stamp`` is the image's header stamp
 (s), ``segment`` the median of the paths' ``segments``, ``spread_m`` the standard deviation of
 the progress belief in metres (null for a route without recorded motion),
 ``linear``/``angular`` the Twist actually published (zero when finished or lost), ``dropped``
@@ -50,8 +53,8 @@ Teach mode: ``{"mode": "teach", "frame", "stamp", "segments", "new_segment", "bl
 Parameters: those of :data:`gisthoming.ros2.params.NODE_PARAMETERS` plus every
 :class:`~gisthoming.Config` value as ``section.key`` (:mod:`gisthoming.ros2.params`). In repeat
 mode the route fixes ``image.*``, ``gist.*`` and ``teach.*`` (their defaults are the route's;
-other values are ignored with a warning), and ``repeat.*``, ``control.*``, ``min_confidence``
-and ``image_timeout`` may also be changed while the node runs (``ros2 param set``).
+other values are ignored with a warning), and ``repeat.*``, ``control.*`` and ``safety.*`` may
+also be changed while the node runs (``ros2 param set``).
 """
 
 from __future__ import annotations
@@ -87,8 +90,9 @@ from std_srvs.srv import Trigger
 
 from gisthoming.config import Config
 from gisthoming.errors import ConfigError, GisthomingError
-from gisthoming.repeat import Repeater, RepeatResult
-from gisthoming.ros2.convert import compressed_from_msg, image_from_msg
+from gisthoming.imagemsg import compressed_from_msg, image_from_msg
+from gisthoming.loop import Action, LoopStep, RobotLoop
+from gisthoming.repeat import Repeater
 from gisthoming.ros2.params import (
     NODE_PARAMETERS,
     REPEAT_SECTIONS,
@@ -167,8 +171,7 @@ class GisthomingNode(Node):
         self.dropped = 0
         self.processing_ms: list[float] = []
         self._segments: list[int] = []
-        self._lost = self._finished = self._timed_out = False
-        self._pace_limit_frames = 0
+        self._timed_out = False
         self._last_accepted = time.monotonic()
         self.status_pub = self.create_publisher(String, STATUS_TOPIC, 10)
         if route is not None:
@@ -215,12 +218,11 @@ class GisthomingNode(Node):
         if not self._param("route"):
             raise ConfigError("parameter route must name the route file")
         self.route_path = Path(str(self._param("route"))).expanduser()
-        check = self._check_node_value
-        self.min_confidence = check("min_confidence", self._param("min_confidence"))
-        self.image_timeout = check("image_timeout", self._param("image_timeout"))
 
     def _start_repeat(self, route: Route) -> None:
         self.repeater = Repeater(route, repeat=self.config.repeat, control=self.config.control)
+        self.loop = RobotLoop(self.repeater, self.config.safety,
+                              warn=self._warn)
         self.cmd_pub = self.create_publisher(Twist, CMD_VEL_TOPIC, 10)
         period = max(0.01, min(0.1, self.image_timeout / 2))
         self._watchdog = self.create_timer(
@@ -265,16 +267,18 @@ class GisthomingNode(Node):
         qos = sensor_qos(reliable=reliability == "reliable")
         self.image_sub = self.create_subscription(msg_type, topic, self._on_image, qos)
 
-    @staticmethod
-    def _check_node_value(name: str, value: Any) -> float:
-        number = isinstance(value, int | float) and not isinstance(value, bool)
-        if not number or not math.isfinite(value):
-            raise ConfigError(f"parameter {name} must be a number, got {value!r}")
-        if name == "min_confidence" and not 0.0 <= value <= 1.0:
-            raise ConfigError(f"parameter min_confidence must be in [0, 1], got {value}")
-        if name == "image_timeout" and value <= 0:
-            raise ConfigError(f"parameter image_timeout must be > 0 seconds, got {value}")
-        return float(value)
+    def _warn(self, text: str) -> None:
+        self.get_logger().warning(text)
+
+    @property
+    def min_confidence(self) -> float:
+        """``safety.min_confidence``: below it the robot is lost and stops."""
+        return self.config.safety.min_confidence
+
+    @property
+    def image_timeout(self) -> float:
+        """``safety.frame_timeout_s``: older frames are dropped, silence stops the robot."""
+        return self.config.safety.frame_timeout_s
 
     # --- parameters at run time -------------------------------------------------------------
 
@@ -292,18 +296,15 @@ class GisthomingNode(Node):
                     f"{', '.join(fixed + route_fixed)} cannot change while the node runs"
                     + (" (the route fixes it)" if route_fixed and self.repeater else "")
                 )
-            numbers = {
-                n: self._check_node_value(n, v)
-                for n, v in changes.items() if n in ("min_confidence", "image_timeout")
-            }  # fmt: skip
             config = config_from_parameters(config_changes, self.config)
         except GisthomingError as exc:
             self.get_logger().error(f"parameter change refused: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
-        self.min_confidence = numbers.get("min_confidence", self.min_confidence)
-        self.image_timeout = numbers.get("image_timeout", self.image_timeout)
         if config_changes and self.repeater is not None:
-            self._replace_repeater(config)
+            if all(n.startswith("safety.") for n in config_changes):
+                self.config, self.loop.safety = config, config.safety
+            else:
+                self._replace_repeater(config)
         return SetParametersResult(successful=True)
 
     def _replace_repeater(self, config: Config) -> None:
@@ -312,6 +313,7 @@ class GisthomingNode(Node):
         new = Repeater(old.route, repeat=config.repeat, control=config.control)
         new.take_state(old)
         self.repeater, self.config = new, config
+        self.loop.repeater, self.loop.safety = new, config.safety
 
     # --- frames -----------------------------------------------------------------------------
 
@@ -337,13 +339,8 @@ class GisthomingNode(Node):
     def _on_image(self, msg: Any) -> None:
         t0 = time.perf_counter()
         stamp, age = self._stamp(msg)
-        if self.repeater is not None and age > self.image_timeout:
-            self.dropped += 1
-            self.get_logger().warning(
-                f"dropped a stale frame ({age:.3f} s old, timeout {self.image_timeout} s; "
-                "check the camera and node clocks)",
-                throttle_duration_sec=5.0,
-            )
+        if self.repeater is not None and (dropped := self.loop.stale(age)) is not None:
+            self._repeat_stale(dropped, age)
             return
         image = self._decode(msg)
         if image is None:
@@ -356,23 +353,27 @@ class GisthomingNode(Node):
         except GisthomingError as exc:
             self.get_logger().error(f"frame skipped: {exc}", throttle_duration_sec=5.0)
 
+    def _repeat_stale(self, step: LoopStep, age: float) -> None:
+        self.dropped += 1
+        self.cmd_pub.publish(_twist(step))
+        self.get_logger().warning(
+            f"dropped a stale frame ({age:.3f} s old, timeout {self.image_timeout} s; "
+            "check the camera and node clocks): stopping",
+            throttle_duration_sec=5.0,
+        )
+
     def _repeat_frame(self, image: ImageArray, stamp: float | None, t0: float) -> None:
-        assert self.repeater is not None
-        result = self.repeater.step(image, stamp=stamp)
-        lost = not result.finished and result.confidence < self.min_confidence
-        twist = Twist()
-        if not (lost or result.finished):
-            twist.linear.x = float(result.command.linear)
-            twist.angular.z = float(result.command.angular)
-        self.repeater.sent(twist.linear.x)
+        step = self.loop.step(image, stamp=stamp)
+        assert step.result is not None
+        twist = _twist(step)
         self.cmd_pub.publish(twist)
         self._last_accepted = time.monotonic()
         self._timed_out = False
         ms = (time.perf_counter() - t0) * 1000.0
         self._note(ms)
-        self._log_transitions(result, lost)
-        self._check_pace()
-        status = repeat_status(result, lost=lost, twist=(twist.linear.x, twist.angular.z))
+        if step.changed:
+            self._log_action(step)
+        status = repeat_status(step)
         status.update(stamp=stamp, processing_ms=round(ms, 3), dropped=self.dropped)
         self.status_pub.publish(String(data=json.dumps(status)))
 
@@ -388,7 +389,7 @@ class GisthomingNode(Node):
         speed = turn = None
         if self._taught_twist is not None:
             linear, angular, at = self._taught_twist
-            fresh = time.monotonic() - at <= self.image_timeout
+            fresh = time.monotonic() - at <= self.config.safety.frame_timeout_s
             speed, turn = (linear, angular) if fresh else (0.0, 0.0)
         elif self._motion_topic and self.count_publishers(self._motion_topic) > 0:
             speed, turn = 0.0, 0.0
@@ -408,44 +409,34 @@ class GisthomingNode(Node):
         self.processing_ms.append(ms)
         del self.processing_ms[:-1000]
 
-    def _log_transitions(self, result: RepeatResult, lost: bool) -> None:
-        log = self.get_logger()
-        if result.finished and not self._finished:
+    def _log_action(self, step: LoopStep) -> None:
+        """Log what the robot loop now does, when it changes."""
+        log, result = self.get_logger(), step.result
+        assert result is not None
+        if step.action is Action.FINISHED:
             log.info(f"route finished at frame {result.frame}: stopping")
-        elif lost != self._lost:
-            if lost:
-                log.warning(
-                    f"lost (confidence {result.confidence:.2f} < {self.min_confidence}): stopping"
-                )
-            else:
-                log.info(f"found the route again (confidence {result.confidence:.2f})")
-        self._finished, self._lost = result.finished, lost
-
-    def _check_pace(self) -> None:
-        """Warn once when the pace belief has sat at the end of its range for 50 frames."""
-        assert self.repeater is not None
-        self._pace_limit_frames = (self._pace_limit_frames + 1 if self.repeater.pace_at_limit
-                                   else 0)
-        if self._pace_limit_frames == 50:
-            r = self.repeater.config.repeat.pace_range
-            self.get_logger().warning(
-                f"the pace along the route stays at the limit of repeat.pace_range ({r:g}; "
-                f"believed {self.repeater.pace:.2f}x): the robot drives at another pace than "
-                "the route was taught; widen repeat.pace_range"
+        elif step.action is Action.LOST:
+            log.warning(
+                f"lost (confidence {result.confidence:.2f} < {self.min_confidence}): stopping"
             )
+        elif step.action is Action.BLANK:
+            log.warning(f"blank frame {result.frame} (no information): stopping")
+        elif step.index > 0:
+            log.info(f"driving again (confidence {result.confidence:.2f})")
 
     def _on_watchdog(self) -> None:
         silent = time.monotonic() - self._last_accepted
-        if silent <= self.image_timeout:
+        if self.repeater is None:
+            return
+        step = self.loop.idle(silent)
+        if step is None:
             return
         if not self._timed_out:
             self.get_logger().warning(
                 f"no fresh image on {self.image_sub.topic_name} for {silent:.2f} s: stopping"
             )
             self._timed_out = True
-        if self.repeater is not None:
-            self.repeater.sent(0.0)
-        self.cmd_pub.publish(Twist())
+        self.cmd_pub.publish(_twist(step))
 
     # --- saving and shutdown ----------------------------------------------------------------
 
@@ -513,13 +504,14 @@ class GisthomingNode(Node):
         )
 
 
-def repeat_status(
-    result: RepeatResult, *, lost: bool, twist: tuple[float, float]
-) -> dict[str, Any]:
+def repeat_status(step: LoopStep) -> dict[str, Any]:
     """The JSON fields of a repeat-mode status message (see the module docstring)."""
+    result = step.result
+    assert result is not None
     return {
         "mode": "repeat",
         "frame": result.frame,
+        "action": step.action.value,
         "segment": result.segment,
         "segments": [p.segment for p in result.paths],
         "progress": round(result.progress, 6),
@@ -528,11 +520,19 @@ def repeat_status(
         "confidence": round(result.confidence, 6),
         "spread_m": None if result.spread_m is None else round(result.spread_m, 4),
         "finished": result.finished,
-        "lost": lost,
+        "lost": step.action is Action.LOST,
         "blank": result.blank,
-        "linear": round(twist[0], 6),
-        "angular": round(twist[1], 6),
+        "linear": round(step.command.linear, 6),
+        "angular": round(step.command.angular, 6),
     }
+
+
+def _twist(step: LoopStep) -> Any:
+    """The Twist of what the robot loop sends."""
+    twist = Twist()
+    twist.linear.x = float(step.command.linear)
+    twist.angular.z = float(step.command.angular)
+    return twist
 
 
 def _plain(value: Any) -> Any:
@@ -572,13 +572,3 @@ def spin(node: GisthomingNode) -> None:
         node.destroy_node()
         rclpy.try_shutdown(context=node.context)
 
-
-def main(argv: list[str] | None = None) -> int:
-    """``gisthoming-ros2 teach --route FILE | repeat ROUTE [--ros-args ...]``."""
-    from gisthoming.ros2.cli import main as cli_main
-
-    return cli_main(argv)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -2,11 +2,13 @@
 
 Every configuration value becomes one parameter named ``section.key`` (``teach.threshold_rad``,
 ``control.gain``, ``gist.grid``, ...) with its :class:`Config` default. Tuples are integer
-arrays (``gist.grid:=[6,4]``); ``repeat.max_shift_px`` is unset by default (no limit) and takes
-an integer. Values are checked by :meth:`Config.from_dict`, so a bad one gives the same
-one-line :class:`~gisthoming.errors.ConfigError` as the command line does.
+arrays (``gist.grid:=[6,4]``). Values are checked by :meth:`Config.from_dict`, so a bad one
+gives the same one-line :class:`~gisthoming.errors.ConfigError` as the command line does.
 
-The node parameters (not part of :class:`Config`) are listed in :data:`NODE_PARAMETERS`.
+The node parameters (not part of :class:`Config`) are listed in :data:`NODE_PARAMETERS`. The
+robot loop's safety rules are ``safety.min_confidence`` (below it the robot is lost and stops)
+and ``safety.frame_timeout_s`` (seconds without a fresh image before a zero Twist; older frames,
+by header stamp against the node clock, are dropped).
 """
 
 from __future__ import annotations
@@ -14,13 +16,17 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from gisthoming.config import Config
+from gisthoming.config import REPEAT_SECTIONS, ROUTE_SECTIONS, Config
 from gisthoming.errors import ConfigError
 
-#: Sections a route fixes when it is taught (changing them needs a new teach run).
-ROUTE_SECTIONS: tuple[str, ...] = ("image", "gist", "teach")
-#: Sections that may change at repeat time, also while the node runs.
-REPEAT_SECTIONS: tuple[str, ...] = ("repeat", "control")
+__all__ = [
+    "NODE_PARAMETERS",
+    "REPEAT_SECTIONS",
+    "ROUTE_SECTIONS",
+    "changed_route_parameters",
+    "config_from_parameters",
+    "config_parameters",
+]
 
 #: Node parameters: name -> (default, description).
 NODE_PARAMETERS: dict[str, tuple[Any, str]] = {
@@ -30,9 +36,6 @@ NODE_PARAMETERS: dict[str, tuple[Any, str]] = {
     "image_transport": ("raw", "raw (sensor_msgs/Image) or compressed (CompressedImage)"),
     "image_reliability": ("best_effort", "camera QoS: best_effort (sensor data, connects to "
                                          "any publisher) or reliable"),
-    "min_confidence": (0.2, "below this confidence the robot is lost and stops (0..1)"),
-    "image_timeout": (0.5, "seconds without a fresh image before a zero Twist; older frames "
-                           "(header stamp vs node clock) are dropped"),
     "motion_topic": ("/cmd_vel", "teach mode: the geometry_msgs/Twist the robot is driven by "
                                  "(teleop); linear.x and angular.z are recorded with each frame "
                                  "as the taught motion ('' = none: a camera-only route)"),

@@ -9,17 +9,17 @@ file describes it.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from gisthoming.config import Config, RepeatConfig
+from gisthoming.loop import Observer
 from gisthoming.route import Route
 from gisthoming.sim.engine import SceneSource, Simulator
 from gisthoming.sim.runs import (
-    FrameCallback,
     TeachRun,
     Timing,
     Trial,
@@ -127,7 +127,8 @@ class Report:
             out["per_trial"] = [
                 {"trial": t.index, "start": {"x": round(t.start.x, 4), "y": round(t.start.y, 4),
                                              "yaw_deg": round(float(np.degrees(t.start.yaw)), 3)},
-                 "collisions": t.collisions, "fps": round(t.timing.fps, 2), **t.score.to_dict()}
+                 "collisions": t.collisions, "fps": round(t.timing.fps, 2),
+                 "actions": dict(t.actions), **t.score.to_dict()}
                 for t in self.trials
             ]
         return out
@@ -149,7 +150,8 @@ def run_experiment(
     trial: TrialConfig | None = None,
     repeat: RepeatConfig | None = None,
     progress: ProgressFactory | None = None,
-    watch: Callable[[Route], FrameCallback] | None = None,
+    watch: Callable[[Route, np.ndarray[Any, np.dtype[np.float64]]], Sequence[Observer]]
+    | None = None,
 ) -> Report:
     """Teach ``teach_scene`` once and repeat it ``trials`` times in ``repeat_scene``.
 
@@ -167,8 +169,10 @@ def run_experiment(
     progress : callable, optional
         ``progress(total, description)`` returns a tqdm-like bar (context manager).
     watch : callable, optional
-        ``watch(route)`` returns the ``on_frame`` callback of the first trial (e.g. a
-        :class:`~gisthoming.sim.recording.DashboardRecorder`).
+        ``watch(route, trajectory)`` (the taught route and its ground-truth poses
+        ``(x, y, yaw)``, shape (n_frames, 3)) returns the observer(s) of the first trial's
+        robot loop (e.g. a :class:`~gisthoming.dashboard.DashboardRecorder` or a
+        :class:`~gisthoming.viewer.RerunViewer`).
     """
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
@@ -182,7 +186,7 @@ def run_experiment(
         finally:
             if bar is not None:
                 bar.close()
-    on_frame = watch(taught.route) if watch is not None else None
+    observers = list(watch(taught.route, taught.trajectory)) if watch is not None else []
     results: list[Trial] = []
     repeat_timing = Timing()
     with Simulator(repeat_scene, tc.camera) as sim:
@@ -191,7 +195,7 @@ def run_experiment(
                    if progress else None)
             try:
                 t = repeat_trial(sim, taught, tc, index=k, seed=seed, repeat=repeat,
-                                 on_frame=on_frame if k == 0 else None, progress=bar)
+                                 observers=observers if k == 0 else (), progress=bar)
             finally:
                 if bar is not None:
                     bar.close()

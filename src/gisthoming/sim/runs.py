@@ -4,10 +4,12 @@ Teach: the robot follows the world's waypoints with a pure-pursuit controller th
 truth (:class:`~gisthoming.sim.robot.PathFollower`), and a :class:`~gisthoming.teach.Teacher`
 records the route from the camera frames alone. Repeat: the robot starts from a perturbed pose
 (a lateral and a heading offset drawn uniformly from ``+-lateral_offset_m`` and
-``+-heading_offset_deg``) and drives on :class:`~gisthoming.repeat.Repeater`'s commands only,
-through the noisy base; ground truth is used for scoring only. A repeat ends when gisthoming says
-it finished, when it strays more than ``abort_factor`` times the path tolerance from the taught
-path (it cannot succeed any more), or after ``timeout_factor`` times the teach run's frames.
+``+-heading_offset_deg``) and drives on what the robot loop (:class:`~gisthoming.loop.RobotLoop`,
+the same safety policy as the command line and the ROS 2 node) sends it, through the noisy base;
+ground truth is used for scoring only. A repeat ends when gisthoming says it finished, when it
+strays more than ``abort_factor`` times the path tolerance from the taught path (it cannot
+succeed any more), or after ``timeout_factor`` times the teach run's frames (a robot the loop
+stopped as lost stands until then).
 
 Every trial is seeded: the start offsets, the actuation noise and the wheel slip come from
 ``numpy.random.default_rng((seed, trial))``, so a run is repeatable.
@@ -18,7 +20,7 @@ from __future__ import annotations
 import math
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,7 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.config import Config, RepeatConfig
-from gisthoming.repeat import Repeater, RepeatResult
+from gisthoming.loop import Action, Observer, RobotLoop
+from gisthoming.repeat import Repeater
 from gisthoming.route import Route
 from gisthoming.routefile import save_route
 from gisthoming.sim.engine import CameraConfig, Simulator
@@ -36,7 +39,6 @@ from gisthoming.sim.scoring import Polyline, SuccessCriteria, TrialScore, score_
 from gisthoming.teach import Teacher
 
 FloatArray = NDArray[np.float64]
-FrameCallback = Callable[[NDArray[np.uint8], RepeatResult, Pose], None]
 
 
 @dataclass(frozen=True)
@@ -61,7 +63,7 @@ class TrialConfig:
         The teach run records the commanded speed and turn rate with each frame (as from
         odometry or ``cmd_vel``). False: only the frames and their stamps, as a camera without
         odometry gives; the route then repeats with the pace belief
-        (``repeat.pace_prior``), no curvature feed-forward and no rotation prior.
+        (``repeat.progress_belief``), no curvature feed-forward and no rotation prior.
     """
 
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -154,6 +156,8 @@ class Trial:
     heading_px : ndarray, shape (n_frames,)
     collisions : int
     timing : Timing
+    actions : dict of str to int
+        Frames per robot-loop action (``drive``, ``lost``, ``finished``, ...).
     """
 
     index: int
@@ -164,6 +168,7 @@ class Trial:
     heading_px: FloatArray
     collisions: int
     timing: Timing
+    actions: dict[str, int] = field(default_factory=dict)
 
 
 def _look(sim: Simulator, pose: Pose, timing: Timing) -> tuple[NDArray[np.uint8], bool]:
@@ -248,7 +253,7 @@ def repeat_trial(
     index: int = 0,
     seed: int = 0,
     repeat: RepeatConfig | None = None,
-    on_frame: FrameCallback | None = None,
+    observers: Sequence[Observer] = (),
     progress: Any = None,
 ) -> Trial:
     """Repeat a taught route from a perturbed start, on gisthoming's commands only.
@@ -263,8 +268,9 @@ def repeat_trial(
         The trial's random stream is ``default_rng((seed, index + 1))``.
     repeat : RepeatConfig, optional
         Overrides the route's repeat settings (e.g. the thesis's Algorithm 2).
-    on_frame : callable, optional
-        Called with ``(image, result, pose)`` after every step (dashboards, videos).
+    observers : sequence of Observer
+        Get every step of the robot loop, with the true pose (dashboards, videos, viewers);
+        closed at the end of the trial.
     progress : tqdm-like, optional
     """
     tc = trial or TrialConfig()
@@ -273,7 +279,7 @@ def repeat_trial(
     yaw = math.radians(float(rng.uniform(-tc.heading_offset_deg, tc.heading_offset_deg)))
     start = offset_pose(Pose(*taught.trajectory[0]), lateral, yaw)
     drive = DiffDrive(start, tc.drive, rng)
-    repeater = Repeater(taught.route, repeat=repeat)
+    loop = RobotLoop(Repeater(taught.route, repeat=repeat), observers=observers)
     path = Polyline(taught.trajectory)
     dt = 1.0 / tc.camera.rate_hz
     limit = int(tc.timeout_factor * len(taught.trajectory)) + 100
@@ -281,27 +287,29 @@ def repeat_trial(
     timing, poses, segments, heading = Timing(), [], [], []
     collisions, stopped = 0, "timed out"
     t_start = time.perf_counter()
-    for k in range(limit):
-        pose = drive.pose
-        image, hit = _look(sim, pose, timing)
-        collisions += hit
-        t1 = time.perf_counter()
-        result = repeater.step(image, stamp=k * dt)
-        timing.gisthoming_s += time.perf_counter() - t1
-        poses.append(pose.as_array())
-        segments.append(result.segment)
-        heading.append(result.heading_px)
-        if on_frame is not None:
-            on_frame(image, result, pose)
-        if progress is not None:
-            progress.update(1)
-        if result.finished:
-            stopped = "finished"
-            break
-        if float(path.project([[pose.x, pose.y]])[0][0]) > abort_m:
-            stopped = "lost"
-            break
-        drive.step(result.command, dt)
+    try:
+        for k in range(limit):
+            pose = drive.pose
+            image, hit = _look(sim, pose, timing)
+            collisions += hit
+            t1 = time.perf_counter()
+            step = loop.step(image, stamp=k * dt, truth_pose=pose.as_array())
+            timing.gisthoming_s += time.perf_counter() - t1
+            assert step.result is not None
+            poses.append(pose.as_array())
+            segments.append(step.result.segment)
+            heading.append(step.result.heading_px)
+            if progress is not None:
+                progress.update(1)
+            if step.action is Action.FINISHED:
+                stopped = "finished"
+                break
+            if float(path.project([[pose.x, pose.y]])[0][0]) > abort_m:
+                stopped = "left the route"
+                break
+            drive.step(step.command, dt)
+    finally:
+        loop.close()
     timing.frames = len(poses)
     timing.total_s = time.perf_counter() - t_start
     traj = np.asarray(poses)
@@ -312,7 +320,8 @@ def repeat_trial(
         stopped_because=None if stopped == "finished" else stopped,
     )
     return Trial(index, start, score, traj, np.asarray(segments, dtype=np.int64),
-                 np.asarray(heading), collisions, timing)
+                 np.asarray(heading), collisions, timing,
+                 {k: v for k, v in loop.summary.actions.items() if v})
 
 
 def route_bytes(route: Route) -> int:

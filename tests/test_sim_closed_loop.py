@@ -83,6 +83,24 @@ def test_a_route_taught_by_the_camera_alone_repeats_with_its_pace(
     assert Repeater(route).estimates_pace
 
 
+def test_the_simulated_robot_obeys_the_robot_loop(
+    hallway_taught: tuple[Simulator, TeachRun],
+) -> None:
+    """The simulator drives through the robot loop: a normal repeat drives, and with a
+    confidence threshold no view can meet the loop holds the robot still (lost) until the
+    trial times out, exactly as the ROS node would."""
+    from gisthoming.config import SafetyConfig
+
+    sim, taught = hallway_taught
+    tc = TrialConfig(timeout_factor=0.2)  # a start beside the route, turned away
+    normal = repeat_trial(sim, taught, tc, seed=3)
+    assert normal.actions.get("drive", 0) > 10 and "lost" not in normal.actions
+    held = repeat_trial(sim, taught, tc, seed=3, safety=SafetyConfig(min_confidence=1.0))
+    assert set(held.actions) == {"lost"} and held.actions["lost"] == len(held.trajectory)
+    assert np.ptp(held.trajectory[:, :2], axis=0).max() < 1e-9  # it never moved
+    assert not held.score.success and held.score.progress_m < 0.01
+
+
 def test_thesis_controller_still_runs(hallway_taught: tuple[Simulator, TeachRun]) -> None:
     sim, taught = hallway_taught
     thesis = dataclasses.replace(Config().repeat, localization="algorithm2")

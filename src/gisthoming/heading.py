@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.config import RepeatConfig
-from gisthoming.gist import GistMaps, normalize_descriptors
+from gisthoming.gistmaps import GistMaps, normalize_descriptors
 from gisthoming.route import Route
 
 FloatArray = NDArray[np.float32]

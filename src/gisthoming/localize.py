@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from gisthoming.config import RepeatConfig
 from gisthoming.eigensegment import reconstruction_similarity
-from gisthoming.gist import GistMaps
+from gisthoming.gistmaps import GistMaps
 from gisthoming.heading import HeadingSearch, Window
 from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
 from gisthoming.route import PathModel, Route, segment_yaw

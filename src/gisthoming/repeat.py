@@ -39,7 +39,8 @@ from numpy.typing import NDArray
 from gisthoming.config import Config, ControlConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, steer
 from gisthoming.errors import FrameError
-from gisthoming.gist import GistExtractor, GistMaps
+from gisthoming.gist import GistExtractor
+from gisthoming.gistmaps import GistMaps
 from gisthoming.heading import HeadingSearch, HeadingSearcher, search_heading
 from gisthoming.localize import (
     BeliefLocalizer,

@@ -36,7 +36,8 @@ from numpy.typing import NDArray
 from gisthoming.config import Config
 from gisthoming.eigensegment import fit_eigensegment
 from gisthoming.errors import RouteError
-from gisthoming.gist import GistExtractor, GistMaps
+from gisthoming.gist import GistExtractor
+from gisthoming.gistmaps import GistMaps
 from gisthoming.heading import Window, path_windows, search_headings
 from gisthoming.preprocess import working_image
 from gisthoming.route import PathModel, Route, TaughtMotion

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gisthoming.config import Config, RepeatConfig
+from gisthoming.config import Config, RepeatConfig, SafetyConfig
 from gisthoming.loop import Action, Observer, RobotLoop
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
@@ -253,6 +253,7 @@ def repeat_trial(
     index: int = 0,
     seed: int = 0,
     repeat: RepeatConfig | None = None,
+    safety: SafetyConfig | None = None,
     observers: Sequence[Observer] = (),
     progress: Any = None,
 ) -> Trial:
@@ -268,6 +269,8 @@ def repeat_trial(
         The trial's random stream is ``default_rng((seed, index + 1))``.
     repeat : RepeatConfig, optional
         Overrides the route's repeat settings (e.g. the thesis's Algorithm 2).
+    safety : SafetyConfig, optional
+        Overrides the route's safety settings (when the robot loop stops the robot).
     observers : sequence of Observer
         Get every step of the robot loop, with the true pose (dashboards, videos, viewers);
         closed at the end of the trial.
@@ -279,7 +282,7 @@ def repeat_trial(
     yaw = math.radians(float(rng.uniform(-tc.heading_offset_deg, tc.heading_offset_deg)))
     start = offset_pose(Pose(*taught.trajectory[0]), lateral, yaw)
     drive = DiffDrive(start, tc.drive, rng)
-    loop = RobotLoop(Repeater(taught.route, repeat=repeat), observers=observers)
+    loop = RobotLoop(Repeater(taught.route, repeat=repeat), safety, observers=observers)
     path = Polyline(taught.trajectory)
     dt = 1.0 / tc.camera.rate_hz
     limit = int(tc.timeout_factor * len(taught.trajectory)) + 100

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from gisthoming.errors import SimulationError
 from gisthoming.sim.engine import choose_gl_backend
+from gisthoming.sim.errors import SimulationError
 from gisthoming.synthetic import CorridorWorld, SyntheticRun, repeat_run, teach_run
 
 # Before any test imports MuJoCo: a headless GL backend (a no-display machine aborts otherwise).

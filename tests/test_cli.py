@@ -93,20 +93,19 @@ def ok(result: subprocess.CompletedProcess[str]) -> subprocess.CompletedProcess[
 def assert_user_error(
     result: subprocess.CompletedProcess[str], *, usage: bool = False, mentions: str = ""
 ) -> str:
-    """Exit 2, one ``gisthoming: error:`` line (after argparse's usage if ``usage``), no traceback.
+    """Exit 2, one ``gisthoming: error:`` line and nothing else, no traceback.
 
-    Returns the error line.
+    ``usage``: an argparse error, whose line ends by pointing to the command's ``--help``
+    (instead of printing the usage block). Returns the error line.
     """
     assert result.returncode == 2, (result.returncode, result.stderr)
     assert "Traceback" not in result.stderr
     lines = result.stderr.splitlines()
     errors = [line for line in lines if line.startswith(ERROR_PREFIX)]
     assert len(errors) == 1, result.stderr
-    assert lines[-1] == errors[0]
+    assert lines == errors, result.stderr
     if usage:
-        assert lines[0].startswith("usage: gisthoming")
-    else:
-        assert len(lines) == 1, result.stderr
+        assert errors[0].endswith(" --help')") and "(see 'gisthoming" in errors[0], errors[0]
     assert mentions.lower() in errors[0].lower(), errors[0]
     return errors[0]
 
@@ -432,6 +431,10 @@ def test_teach_and_repeat_from_mjpg_video(
     info = info_json(out)
     assert info["n_frames"] == N_FRAMES and info["input_size"] == [320, 240]
     assert info["motion_known"] is True  # the container gives timestamps
+    # ... but no speeds: the turn rates, if any, come from the views (teach.visual_rotation)
+    assert info["motion"] in ("turn rates estimated from the views (no speeds)",
+                              "timestamps only (no speeds or turn rates)")
+    assert f"motion          {info['motion']}" in ok(run_cli("info", out)).stdout
 
     # repeating the folder-taught route on the video: timestamps in the log, and it finishes
     log = tmp_path / "video.jsonl"
@@ -822,6 +825,92 @@ def test_subcommand_help(command: str, capsys: pytest.CaptureFixture[str]) -> No
         cli.main([command, "--help"])
     assert exc.value.code == 0
     assert capsys.readouterr().out.startswith(f"usage: gisthoming {command}")
+
+
+def _parsers(parser: Any) -> Any:
+    """``parser`` and every subcommand parser below it."""
+    import argparse
+
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                yield from _parsers(sub)
+
+
+def test_help_texts_are_plain_text() -> None:
+    parsers = list(_parsers(cli.build_parser()))
+    assert {"gisthoming evaluate heading", "gisthoming simulate", "gisthoming ros2 repeat"} <= {
+        p.prog for p in parsers}
+    for p in parsers:
+        text = p.format_help()
+        for markup in ("``", ":class:", ":func:", ":mod:", ":meth:", ":data:"):
+            assert markup not in text, (p.prog, markup)
+        assert p.description, p.prog
+
+
+@pytest.mark.parametrize(
+    ("command", "says"),
+    [
+        (["bench"], ["ms", "one thread", "reference"]),
+        (["info"], ["motion", "size per segment"]),
+        (["teach"], ["(default 0.1)", "(default 2)", "(default float16)", "(default -75,0,75"]),
+        (["evaluate"], ["localization", "heading"]),
+        (["simulate"], ["goal (default 0.5)", "taught path (default 1.0)", "exit status"]),
+        (["demo"], ["(default turn)", "(default gisthoming-demo)"]),
+    ],
+)
+def test_help_says_what_a_command_measures_and_the_defaults(
+    command: list[str], says: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main([*command, "--help"])
+    assert exc.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # unwrapped
+    for words in says:
+        assert words in text, (command, words)
+
+
+@pytest.mark.parametrize(
+    ("args", "mentions", "command"),
+    [
+        (["teach", "x", "-o", "r.route", "--threshold", "abc"], "--threshold", "teach"),
+        (["simulate", "hallway", "--trials", "x"], "--trials", "simulate"),
+        (["simulate", "nowhere"], "invalid choice", "simulate"),
+        (["evaluate", "localization", "--reference", "a", "--query", "b", "--ground-truth",
+          "same", "--tolerance", "x"], "--tolerance", "evaluate localization"),
+        (["evaluate", "heading"], "required", "evaluate heading"),
+        (["evaluate"], "required", "evaluate"),
+        (["ros2", "repeat"], "route", "ros2 repeat"),
+        (["ros2", "repeat", "r.route", "--gain", "fast"], "--gain", "ros2 repeat"),
+        (["info"], "route", "info"),
+        (["frobnicate"], "invalid choice", ""),
+    ],
+)
+def test_bad_option_values_are_one_line_for_every_command(
+    args: list[str], mentions: str, command: str, capsys: pytest.CaptureFixture[str],
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    line = assert_user_error(run_main(capsys, *args), usage=True, mentions=mentions)
+    assert line.endswith(f"(see '{' '.join(['gisthoming', *command.split()])} --help')")
+    assert listing(tmp_path) == []
+
+
+def test_motion_summary_says_what_the_route_knows() -> None:
+    from gisthoming.route import TaughtMotion
+
+    nan, one = np.full(4, np.nan), np.ones(4)
+
+    def summary(t: np.ndarray, v: np.ndarray, w: np.ndarray, visual: bool = True) -> str:
+        return cli.motion_summary(TaughtMotion(t, v, w), visual_rotation=visual)
+
+    assert summary(nan, nan, nan) == "not recorded"
+    assert summary(one, nan, nan) == "timestamps only (no speeds or turn rates)"
+    assert summary(one, nan, one) == "turn rates estimated from the views (no speeds)"
+    assert summary(one, nan, one, visual=False) == "turn rates recorded (no speeds)"
+    assert summary(one, one, nan) == "speeds recorded (no turn rates)"
+    assert summary(one, one, one) == "speeds and turn rates recorded"
 
 
 # --- demo ------------------------------------------------------------------------------------

@@ -10,7 +10,6 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-from gisthoming.errors import SimulationError
 from gisthoming.sim.engine import (
     CameraConfig,
     SceneSource,
@@ -18,6 +17,7 @@ from gisthoming.sim.engine import (
     read_route_csv,
     user_scene,
 )
+from gisthoming.sim.errors import SimulationError
 from gisthoming.sim.robot import Pose
 
 # A red box 3 m ahead on +x, a blue one 3 m to the left (+y); grey floor.

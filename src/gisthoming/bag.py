@@ -1,6 +1,7 @@
 """Frames from ROS bags: ROS 1 ``.bag`` files and ROS 2 bags (sqlite3 or MCAP), without ROS.
 
-Importing this module registers the ``bag`` scheme with :func:`gisthoming.sources.open_source`:
+:func:`gisthoming.sources.open_source` opens bags through :func:`open_bag` (the ``bag`` entry
+point of the ``gisthoming.sources`` group, loaded when a spec first uses the scheme):
 
 * ``bag:PATH`` -- the first image topic of the bag (topic names in sorted order);
 * ``bag:PATH#/camera/image_raw`` -- a chosen topic.
@@ -10,7 +11,7 @@ ROS 2 storage file (``.db3`` or ``.mcap``). Reading needs the pure-Python ``rosb
 (``pip install "gisthoming[ros]"``); it is imported only when a bag is opened.
 
 Image topics carry ``sensor_msgs/msg/Image`` (the encodings of
-:mod:`gisthoming.ros2.convert`) or ``sensor_msgs/msg/CompressedImage`` (decoded with
+:mod:`gisthoming.imagemsg`) or ``sensor_msgs/msg/CompressedImage`` (decoded with
 ``cv2.imdecode``). A frame's timestamp is the message's header stamp in seconds, or the bag's
 receive time where the stamp is zero.
 
@@ -29,8 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from gisthoming.errors import SourceError
-from gisthoming.ros2.convert import compressed_from_msg, image_from_msg
-from gisthoming.sources import BaseSource, Frame, register_source
+from gisthoming.imagemsg import compressed_from_msg, image_from_msg
+from gisthoming.sources import BaseSource, Frame
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -236,11 +237,8 @@ def split_spec(rest: str) -> tuple[str, str | None]:
 
 
 def open_bag(rest: str) -> BagSource:
-    """The opener registered for ``bag:PATH[#TOPIC]``."""
+    """The opener of ``bag:PATH[#TOPIC]`` (entry point ``bag`` of ``gisthoming.sources``)."""
     path, topic = split_spec(rest)
     if not path:
         raise SourceError("bag: needs a path, e.g. bag:run.bag or bag:run/#/camera/image_raw")
     return BagSource(path, topic)
-
-
-register_source("bag", open_bag)

@@ -1,7 +1,9 @@
-"""The ``gisthoming`` command line: teach, repeat, info, gist, bench, demo, ros2, evaluate.
+"""The ``gisthoming`` command line (teach, repeat, info, gist, bench, demo, ros2, evaluate, ...).
 
-Argument parsing stays here; the work is done by the library. User errors (a missing file, a
-corrupt route, a bad option) print one line ``gisthoming: error: ...`` and exit with status 2.
+Argument parsing stays here; the work is done by the library, and what the commands share is in
+:mod:`gisthoming.commandline`. User errors (a missing file, a corrupt route, a bad option) print
+one line ``gisthoming: error: ...`` and exit with status 2. Building the parser imports no
+numerical code: each command imports what it needs when it runs.
 """
 
 from __future__ import annotations
@@ -14,64 +16,20 @@ import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING
 
-from gisthoming.config import Config
+from gisthoming._version import __version__
+from gisthoming.commandline import (
+    ArgumentParser,
+    config_from_args,
+    progress_bar,
+    run_command,
+)
 from gisthoming.errors import GisthomingError
 
 if TYPE_CHECKING:
+    from gisthoming.route import TaughtMotion
     from gisthoming.sources import Frame
-
-EXIT_USAGE = 2
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> Any:
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_USAGE, f"gisthoming: error: {message}\n")
-
-
-def _progress(total: int | None, desc: str, quiet: bool) -> Any:
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="frame", disable=quiet or None, file=sys.stderr,
-                dynamic_ncols=True, leave=False)
-
-
-def _config_from_args(args: argparse.Namespace) -> Config:
-    cfg = Config()
-    if getattr(args, "config", None):
-        path = Path(args.config)
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise GisthomingError(f"cannot read configuration {path}: {exc.strerror}") from exc
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise GisthomingError(
-                f"configuration {path} is not valid JSON (UTF-8 text expected): {exc}"
-            ) from exc
-        if not isinstance(data, dict):
-            raise GisthomingError(
-                f"configuration {path} must be a JSON object of sections, e.g. "
-                '{"teach": {"threshold_rad": 0.2}}'
-            )
-        cfg = Config.from_dict(data)
-    changes: dict[str, Any] = {}
-    for key, attr in (
-        ("teach.threshold_rad", "threshold"),
-        ("teach.n_components", "components"),
-        ("teach.storage", "storage"),
-        ("teach.path_offsets", "paths"),
-        ("repeat.fusion", "fusion"),
-        ("control.gain", "gain"),
-        ("control.forward_speed", "speed"),
-        ("control.max_angular", "max_angular"),
-    ):
-        value = getattr(args, attr, None)
-        if value is not None:
-            changes[key] = value
-    return cfg.replace(**changes) if changes else cfg.validate()
-
 
 def _offsets(text: str) -> tuple[int, ...]:
     try:
@@ -91,12 +49,15 @@ def cmd_teach(args: argparse.Namespace) -> int:
     from gisthoming.sources import open_source
     from gisthoming.teach import Teacher
 
-    cfg = _config_from_args(args)
+    cfg = config_from_args(args)
     out = Path(args.output)
     if out.is_dir():
         raise GisthomingError(f"output {out} is a folder; give a file name such as route.route")
     teacher = Teacher(cfg)
-    with open_source(args.source) as source, _progress(source.length, "teach", args.quiet) as bar:
+    with (
+        open_source(args.source) as source,
+        progress_bar(source.length, "teach", args.quiet) as bar,
+    ):
         for frame in source:
             teacher.add(
                 frame.image,
@@ -191,7 +152,7 @@ def cmd_repeat(args: argparse.Namespace) -> int:
     with (
         open_source(args.source) as source,
         _jsonl(args.jsonl) as sink,
-        _progress(source.length, "repeat", args.quiet or args.jsonl == "-") as bar,
+        progress_bar(source.length, "repeat", args.quiet or args.jsonl == "-") as bar,
     ):
         for frame in source:
             if repeater is None:
@@ -281,6 +242,7 @@ def cmd_info(args: argparse.Namespace) -> int:
             round(route.n_frames / n, 2) for n in route.segments
         ],
         "motion_known": route.motion.known,
+        "motion": motion_summary(route.motion, visual_rotation=cfg.teach.visual_rotation),
         "config": cfg.to_dict(),
         "metadata": route.metadata,
     }
@@ -311,9 +273,37 @@ def cmd_info(args: argparse.Namespace) -> int:
         )
         + "\n"
         f"  segmentation    threshold {t.threshold_rad} rad, k = {t.n_components} components\n"
-        f"  motion          {'recorded' if route.motion.known else 'not recorded'}"
+        f"  motion          {info['motion']}"
     )
     return 0
+
+
+def motion_summary(motion: TaughtMotion, *, visual_rotation: bool = False) -> str:
+    """What a route knows of its taught motion, in words (the ``motion`` line of ``info``).
+
+    Parameters
+    ----------
+    motion : TaughtMotion
+        The route's per-frame timestamps, speeds and turn rates (NaN where unknown).
+    visual_rotation : bool
+        Whether the route was taught with ``teach.visual_rotation``: turn rates without speeds
+        were then estimated from the views rather than recorded.
+    """
+    import numpy as np
+
+    stamps = bool(np.isfinite(motion.timestamps).any())
+    speeds = bool(np.isfinite(motion.forward_speed).any())
+    turns = bool(np.isfinite(motion.turn_rate).any())
+    if speeds and turns:
+        return "speeds and turn rates recorded"
+    if speeds:
+        return "speeds recorded (no turn rates)"
+    if turns:
+        return ("turn rates estimated from the views (no speeds)" if visual_rotation
+                else "turn rates recorded (no speeds)")
+    if stamps:
+        return "timestamps only (no speeds or turn rates)"
+    return "not recorded"
 
 
 # --- gist ------------------------------------------------------------------------------------
@@ -321,6 +311,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_gist(args: argparse.Namespace) -> int:
     """Print descriptors of images."""
+    from gisthoming.config import Config
     from gisthoming.gist import GistExtractor
     from gisthoming.lmgist import lmgist
     from gisthoming.preprocess import working_image
@@ -367,7 +358,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     """Teach a simulated route, repeat it from an offset start; write route, plots, video.
 
-    ``--synthetic`` runs the older open-loop demo on a procedurally rendered corridor instead
+    With ``--synthetic``, the older open-loop demo on a procedurally rendered corridor instead
     (no MuJoCo needed).
     """
     if args.synthetic:
@@ -385,25 +376,38 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    p = _Parser(
+    p = ArgumentParser(
         prog="gisthoming",
         description="Mapless monocular visual teach-and-repeat with Gabor-gist eigensegments.",
+        epilog="'gisthoming COMMAND --help' describes a command and its options.",
     )
-    from gisthoming import __version__
-
     p.add_argument("--version", action="version", version=f"gisthoming {__version__}")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                           parser_class=ArgumentParser)
 
     sources = ("a folder of images (sorted by name), a video file, camera:N, bag:PATH[#TOPIC] "
                "or sim:SCENARIO[@LIGHTING]")
-    t = sub.add_parser("teach", help="build a route from frames", description=cmd_teach.__doc__)
+    t = sub.add_parser(
+        "teach", help="build a route from frames",
+        description="Teach a route: read the frames of SOURCE, split each path's view into "
+        "eigensegments and write the route file. Prints the number of frames taught, the "
+        "segments per path and the size of the file.",
+    )  # fmt: skip
     t.add_argument("source", help=sources)
     t.add_argument("-o", "--output", required=True, help="route file to write (e.g. hall.route)")
-    t.add_argument("--threshold", type=float, help="segment threshold in rad (default 0.1)")
-    t.add_argument("--components", type=int, help="principal components per segment (2)")
-    t.add_argument("--paths", type=_offsets, help="window centre offsets in px (-75,0,75)")
-    t.add_argument("--storage", choices=("float32", "float16", "q8"), help="(float16)")
-    t.add_argument("--config", help="JSON file with configuration sections (see README)")
+    t.add_argument("--threshold", type=float, metavar="RAD",
+                   help="a new segment starts when the view is this far from the segment's "
+                   "first frame, in rad (default 0.1)")
+    t.add_argument("--components", type=int, metavar="K",
+                   help="principal components kept per segment (default 2)")
+    t.add_argument("--paths", type=_offsets, metavar="PX,PX,...",
+                   help="window centre offsets in px, one path each (default -75,0,75; "
+                   "0 = one path)")
+    t.add_argument("--storage", choices=("float32", "float16", "q8"),
+                   help="how the route file stores descriptors (default float16)")
+    t.add_argument("--config", metavar="FILE.json",
+                   help='JSON file of configuration sections, e.g. {"teach": {"threshold_rad": '
+                   "0.2}}; the options above take precedence")
     t.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_teach)
 
@@ -431,27 +435,55 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_repeat)
 
-    i = sub.add_parser("info", help="describe a route file", description=cmd_info.__doc__)
-    i.add_argument("route")
-    i.add_argument("--json", action="store_true", help="machine-readable output")
+    i = sub.add_parser(
+        "info", help="describe a route file",
+        description="Describe a route file: what it was taught from, its paths and segments, "
+        "its size per segment, the image and gist settings it was taught with, its heading "
+        "templates, the segmentation, and what it knows of the taught motion (speeds and turn "
+        "rates recorded, turn rates estimated from the views, timestamps only, or nothing).",
+    )  # fmt: skip
+    i.add_argument("route", help="route file written by 'gisthoming teach'")
+    i.add_argument("--json", action="store_true",
+                   help="print the figures, the full configuration and the metadata as JSON")
     i.set_defaults(func=cmd_info)
 
-    g = sub.add_parser("gist", help="descriptors of images", description=cmd_gist.__doc__)
+    g = sub.add_parser(
+        "gist", help="descriptors of images",
+        description="Print the gist descriptor of every image: one line per image, its name "
+        "and the descriptor's floats. By default gisthoming's descriptor of the whole working "
+        "image (default configuration); with --lmgist the original LMgist descriptor.",
+    )  # fmt: skip
     g.add_argument("images", nargs="+", metavar="IMAGE", help="image files or folders of images")
     g.add_argument("--lmgist", action="store_true",
                    help="the original LMgist descriptor (256x256, 512 floats)")
-    g.add_argument("--json", action="store_true", help='[{"image": ..., "descriptor": [...]}]')
+    g.add_argument("--json", action="store_true",
+                   help='print [{"image": ..., "descriptor": [...]}, ...] as JSON')
     g.set_defaults(func=cmd_gist)
 
-    b = sub.add_parser("bench", help="measure per-frame speed", description=cmd_bench.__doc__)
-    b.add_argument("--json", action="store_true")
+    b = sub.add_parser(
+        "bench", help="measure the per-frame time of teach and repeat",
+        description="Measure how long gisthoming's per-frame teach and repeat steps take on "
+        "rendered 640x480 frames, on one thread (median and 90th percentile in ms, frames per "
+        "second), against a straightforward reference implementation of the same step; also "
+        "the time of each stage of a repeat step and the route size per segment of each "
+        "storage. Needs no data; takes a few seconds.",
+    )  # fmt: skip
+    b.add_argument("--json", action="store_true", help="print the figures as JSON")
     b.set_defaults(func=cmd_bench)
 
-    d = sub.add_parser("demo", help="teach and repeat a simulated robot (MuJoCo)",
-                       description=cmd_demo.__doc__)
-    d.add_argument("--out", default="gisthoming-demo", help="output folder (gisthoming-demo)")
+    d = sub.add_parser(
+        "demo", help="teach and repeat a simulated robot (MuJoCo)",
+        description="Teach a route in a simulated world (MuJoCo, the 'sim' extra) under "
+        "ground-truth control, then repeat it from a start beside the route, turned away, on "
+        "gisthoming's commands alone. Prints the scores and writes into the output folder the "
+        "route, a top-down plot of the taught and repeated paths, the dashboard as a video and "
+        "one picture, and the results as JSON. Exit status 0 when the repeat reached the goal. "
+        "With --synthetic, an open-loop demo on a rendered corridor instead (no MuJoCo).",
+    )  # fmt: skip
+    d.add_argument("--out", default="gisthoming-demo", metavar="FOLDER",
+                   help="output folder (default gisthoming-demo)")
     d.add_argument("--scenario", default="turn", choices=("hallway", "turn", "tight", "outdoor"),
-                   help="simulated world (turn)")
+                   help="simulated world (default turn)")
     d.add_argument("--synthetic", action="store_true",
                    help="open-loop demo on a rendered corridor, without MuJoCo")
     d.add_argument("--thesis", action="store_true",
@@ -476,7 +508,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; return the exit status."""
+    """Run the command line; return the exit status (2 after a user error)."""
     parser = build_parser()
     raw = list(sys.argv[1:] if argv is None else argv)
     # "--paths -75,0,75": a value starting with '-' would be taken for an option.
@@ -484,16 +516,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if raw[k] == "--paths" and raw[k + 1].startswith("-"):
             raw[k : k + 2] = [f"--paths={raw[k + 1]}", ""]
     args = parser.parse_args([a for a in raw if a != ""])
-    try:
-        return int(args.func(args))
-    except GisthomingError as exc:
-        print(f"gisthoming: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("gisthoming: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        return 0
+    return run_command(args.func, args, "gisthoming")
 
 
 if __name__ == "__main__":

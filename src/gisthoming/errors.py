@@ -1,7 +1,8 @@
 """Errors that gisthoming raises for problems a user can act on.
 
 Every error derives from :class:`GisthomingError`, so a caller can catch one type; the message
-names the file, frame or parameter at fault.
+names the file, frame or parameter at fault. The simulator's own error,
+:class:`gisthoming.sim.errors.SimulationError`, derives from it too.
 """
 
 from __future__ import annotations
@@ -29,7 +30,3 @@ class RouteError(GisthomingError):
 
 class RouteFileError(RouteError):
     """A route file is missing, truncated, corrupt, foreign, or of an unsupported version."""
-
-
-class SimulationError(GisthomingError):
-    """A simulated world, route or renderer cannot be used (missing extra, bad MJCF or CSV)."""

@@ -6,8 +6,11 @@ context manager whose exit calls ``close()``. The built-in sources are :class:`I
 :class:`VideoFile` and :class:`Camera`; :func:`open_source` picks one from a user's spec string.
 
 Other modules add sources (ROS bags, topics, simulators) by subclassing :class:`BaseSource` and
-calling :func:`register_source` with a URL-like scheme, after which ``open_source("bag:x.bag")``
-calls their opener with ``"x.bag"``.
+naming an opener for a URL-like scheme, after which ``open_source("bag:x.bag")`` calls the
+opener with ``"x.bag"``. An installed package names its openers as entry points of the group
+``gisthoming.sources`` (gisthoming's own: ``bag`` and ``sim``), loaded only when a spec uses
+the scheme, so that importing gisthoming imports no ROS or simulator code; a program can also
+call :func:`register_source` at run time.
 
 Images are 8-bit: ``(H, W)`` grey or ``(H, W, 3)`` BGR as OpenCV gives them. 16-bit images are
 scaled by 1/257, alpha channels are dropped.
@@ -353,6 +356,8 @@ class Camera(_CaptureSource):
 SourceOpener = Callable[[str], FrameSource]
 _OPENERS: dict[str, SourceOpener] = {}
 _SCHEME = re.compile(r"[a-z][a-z0-9+.-]+")
+#: Entry-point group of the openers that installed packages provide (``scheme = module:func``).
+ENTRY_POINT_GROUP = "gisthoming.sources"
 
 
 def register_source(scheme: str, opener: SourceOpener) -> None:
@@ -380,13 +385,49 @@ def _open_camera(rest: str) -> FrameSource:
 register_source("camera", _open_camera)
 
 
+def _entry_points() -> dict[str, Any]:
+    """The installed openers by scheme (first of each name), not loaded."""
+    from importlib.metadata import entry_points
+
+    found: dict[str, Any] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        found.setdefault(ep.name.lower(), ep)
+    return found
+
+
+def _opener(scheme: str) -> SourceOpener | None:
+    """The opener of ``scheme``: registered, or loaded from its entry point (then registered)."""
+    scheme = scheme.lower()
+    if scheme in _OPENERS:
+        return _OPENERS[scheme]
+    if not _SCHEME.fullmatch(scheme):
+        return None
+    ep = _entry_points().get(scheme)
+    if ep is None:
+        return None
+    try:
+        opener: SourceOpener = ep.load()
+    except ImportError as exc:
+        raise SourceError(f"the {scheme}: source cannot be loaded ({ep.value}): {exc}") from exc
+    if not callable(opener):
+        raise SourceError(f"the {scheme}: source's entry point {ep.value} is not callable")
+    _OPENERS[scheme] = opener
+    return opener
+
+
+def source_schemes() -> list[str]:
+    """Every scheme :func:`open_source` knows: registered ones and installed entry points."""
+    return sorted(set(_OPENERS) | set(_entry_points()))
+
+
 def open_source(spec: str | os.PathLike[str]) -> FrameSource:
     """Open the source a user named.
 
     In order: an existing folder -> :class:`ImageFolder`; an existing file with an image
     extension -> a one-image :class:`ImageFolder`; another existing file -> :class:`VideoFile`;
     ``"N"`` -> ``Camera(N)``; ``"SCHEME:REST"`` with a registered scheme (``camera`` built in)
-    -> that scheme's opener. ``~`` is expanded in paths.
+    -> that scheme's opener (registered with :func:`register_source`, or installed as an entry
+    point of :data:`ENTRY_POINT_GROUP`). ``~`` is expanded in paths.
     """
     path = Path(spec).expanduser()
     if path.is_dir():
@@ -399,9 +440,10 @@ def open_source(spec: str | os.PathLike[str]) -> FrameSource:
     if text.isdigit():
         return Camera(int(text))
     scheme, colon, rest = text.partition(":")
-    if colon and scheme.lower() in _OPENERS:
-        return _OPENERS[scheme.lower()](rest)
-    others = ", ".join(f"{s}:" for s in sorted(_OPENERS) if s != "camera")
+    opener = _opener(scheme) if colon else None
+    if opener is not None:
+        return opener(rest)
+    others = ", ".join(f"{s}:" for s in source_schemes() if s != "camera")
     expected = f"camera:N, or one of: {others}" if others else "or camera:N"
     raise SourceError(
         f"no such file, folder or source: {text!r} "

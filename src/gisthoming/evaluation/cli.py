@@ -1,10 +1,11 @@
-"""``gisthoming evaluate localization``: localization accuracy of every method on two runs.
+"""``gisthoming evaluate``: the command group, and ``evaluate localization`` on two runs.
 
 ::
 
     gisthoming evaluate localization --reference DIR --query DIR --ground-truth FILE|same
         [--tolerance N] [--threshold RAD] [--config FILE.json] [--method NAME ...]
         [--json] [--plot FILE.png] [--output RESULTS.json] [-q]
+    gisthoming evaluate heading ...         (see gisthoming.evaluation.heading_cli)
 
 Argument parsing stays here; :func:`~gisthoming.evaluation.localization.evaluate_localization`
 does the work. User errors raise :class:`~gisthoming.errors.GisthomingError` (one line; the
@@ -15,27 +16,32 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from gisthoming.commandline import ArgumentParser, check_writable, config_from_args, run_command
 from gisthoming.errors import GisthomingError
+from gisthoming.evaluation.heading_cli import add_heading_parser, chosen_methods
+from gisthoming.jsonio import write_json_atomic
 
-EXIT_USAGE = 2
+__all__ = ["add_subcommand", "build_parser", "chosen_methods", "cmd_localization", "main"]
 
 
 def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
-    """Add ``evaluate localization`` to a parser's subparsers (``parser.add_subparsers()``).
+    """Add ``evaluate localization|heading`` to a parser's subparsers (``add_subparsers()``).
 
-    The subcommand sets ``func`` to :func:`cmd_localization`, which returns the exit status
-    and raises :class:`~gisthoming.errors.GisthomingError` on user errors.
+    The subcommands set ``func`` to :func:`cmd_localization` and
+    :func:`~gisthoming.evaluation.heading_cli.cmd_heading`, which return the exit status and
+    raise :class:`~gisthoming.errors.GisthomingError` on user errors.
     """
     p: argparse.ArgumentParser = subparsers.add_parser(
-        "evaluate", help="measure localization accuracy against ground truth",
-        description="Evaluate gisthoming against ground truth.",
+        "evaluate", help="measure localization and heading accuracy against ground truth",
+        description="Measure gisthoming beside baseline methods against ground truth. "
+        "localization: which taught frame each query frame of a second run shows (Recall@1, "
+        "median frame error). heading: the horizontal offset between the images of each "
+        "reference/query pair (error rate beyond a tolerance, median error in px).",
     )  # fmt: skip
     sub = p.add_subparsers(dest="evaluate_command", required=True, parser_class=type(p))
     loc = sub.add_parser(
@@ -43,7 +49,8 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
         description=(
             "Teach a route from the reference frames, localize every query frame with each "
             "method (gisthoming, eigensegment-k2/k10/k50, keyframe, thumbnail-sad; global and "
-            "tracking) and report Recall@1 and the median frame error."
+            "tracking) and report Recall@1 (the share of scored query frames localized within "
+            "their ground-truth range) and the median frame error, as a table or JSON."
         ),
     )  # fmt: skip
     loc.add_argument("--reference", required=True, metavar="DIR",
@@ -54,7 +61,8 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
                      help="CSV with header query,ref_first,ref_last (inclusive ranges), or "
                      "'same': query q matches reference q-N..q+N (N = --tolerance)")
     loc.add_argument("--tolerance", type=int, metavar="N",
-                     help="with --ground-truth same: frames either side (default 0)")
+                     help="with --ground-truth same: frames either side that count as "
+                     "correct (default 0)")
     loc.add_argument("--threshold", type=float, metavar="RAD",
                      help="segmentation threshold of every taught route (default 0.1 rad)")
     loc.add_argument("--config", metavar="FILE.json",
@@ -71,33 +79,29 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
                      help="write settings, per-query answers and the summary as JSON")
     loc.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     loc.set_defaults(func=cmd_localization)
-
-    from gisthoming.evaluation.heading_cli import add_heading_parser
-
     add_heading_parser(sub)
     return p
 
 
 def cmd_localization(args: argparse.Namespace) -> int:
     """Run ``evaluate localization`` from parsed arguments; return the exit status."""
-    from gisthoming.cli import _config_from_args
     from gisthoming.evaluation.groundtruth import load_ground_truth, same_index_ground_truth
     from gisthoming.evaluation.localization import METHODS, evaluate_localization, load_frames
 
-    base = _config_from_args(argparse.Namespace(config=args.config))
+    base = config_from_args(argparse.Namespace(config=args.config))
     methods = chosen_methods(args.method, METHODS)
     same = args.ground_truth == "same"
     if args.tolerance is not None and not same:
         raise GisthomingError("--tolerance is only used with --ground-truth same")
     plot = Path(args.plot) if args.plot else None
     if plot is not None:
-        from gisthoming.evaluation.plots import require_matplotlib
+        from gisthoming.plotting import require_matplotlib
 
         require_matplotlib()  # fail before the long run, not after
-        _check_writable(plot)
+        check_writable(plot)
     output = Path(args.output) if args.output else None
     if output is not None:
-        _check_writable(output)
+        check_writable(output)
     reference = load_frames(args.reference, "reference")
     query = load_frames(args.query, "query")
     if same:
@@ -123,50 +127,10 @@ def cmd_localization(args: argparse.Namespace) -> int:
     return 0
 
 
-def chosen_methods(requested: Sequence[str] | None, available: Sequence[str]) -> list[str]:
-    """``--method`` values checked against the command's methods (in their order)."""
-    from gisthoming.evaluation.metrics import select_methods
-
-    try:
-        return select_methods(requested, available)
-    except ValueError as exc:
-        raise GisthomingError(f"--method: {exc}") from None
-
-
-def _check_writable(path: Path) -> None:
-    if path.is_dir():
-        raise GisthomingError(f"output {path} is a folder; give a file name")
-    if not path.parent.resolve().is_dir():
-        raise GisthomingError(f"cannot write {path}: folder {path.parent} does not exist")
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON to a temporary file beside ``path``, then rename it over ``path``.
-
-    Raises
-    ------
-    GisthomingError
-        If the file cannot be written (nothing half-written is left behind).
-    """
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as exc:
-        raise GisthomingError(f"cannot write {path}: {exc.strerror}") from exc
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            json.dump(data, handle, indent=1)
-            handle.write("\n")
-        Path(tmp).replace(path)
-    except OSError as exc:
-        raise GisthomingError(f"cannot write {path}: {exc.strerror}") from exc
-    finally:
-        Path(tmp).unlink(missing_ok=True)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """A stand-alone parser (``python -m gisthoming.evaluation.cli localization ...``)."""
-    p = argparse.ArgumentParser(prog="gisthoming")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = ArgumentParser(prog="gisthoming")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
     add_subcommand(sub)
     return p
 
@@ -174,11 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the stand-alone command line; return the exit status (2 on user errors)."""
     args = build_parser().parse_args(["evaluate", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return int(args.func(args))
-    except GisthomingError as exc:
-        print(f"gisthoming: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    return run_command(args.func, args, "gisthoming")
 
 
 if __name__ == "__main__":

@@ -19,8 +19,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from gisthoming.commandline import ArgumentParser, check_writable, config_from_args, run_command
 from gisthoming.errors import GisthomingError
-from gisthoming.evaluation.cli import _check_writable, chosen_methods, write_json_atomic
+from gisthoming.jsonio import write_json_atomic
+
+__all__ = ["add_heading_parser", "chosen_methods", "cmd_heading", "main"]
 
 
 def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
@@ -99,7 +102,6 @@ def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
 
 def cmd_heading(args: argparse.Namespace) -> int:
     """Run ``evaluate heading`` from parsed arguments; return the exit status."""
-    from gisthoming.cli import _config_from_args
     from gisthoming.evaluation.heading import (
         evaluate_heading,
         load_offsets,
@@ -108,7 +110,7 @@ def cmd_heading(args: argparse.Namespace) -> int:
     )
     from gisthoming.evaluation.localization import load_frames
 
-    config = _config_from_args(argparse.Namespace(config=args.config))
+    config = config_from_args(argparse.Namespace(config=args.config))
     methods = chosen_methods(args.method, method_names(len(config.teach.path_offsets)))
 
     if args.tolerance is not None and not args.tolerance > 0:
@@ -117,13 +119,13 @@ def cmd_heading(args: argparse.Namespace) -> int:
         )
     plot = Path(args.plot) if args.plot else None
     if plot is not None:
-        from gisthoming.evaluation.plots import require_matplotlib
+        from gisthoming.plotting import require_matplotlib
 
         require_matplotlib()  # fail before the long run, not after
-        _check_writable(plot)
+        check_writable(plot)
     output = Path(args.output) if args.output else None
     if output is not None:
-        _check_writable(output)
+        check_writable(output)
     reference = load_frames(args.reference, "reference")
     query = load_frames(args.query, "query")
     if len(reference) != len(query):
@@ -157,11 +159,29 @@ def cmd_heading(args: argparse.Namespace) -> int:
     return 0
 
 
+def chosen_methods(requested: Sequence[str] | None, available: Sequence[str]) -> list[str]:
+    """``--method`` values checked against a command's methods (in their order).
+
+    Raises
+    ------
+    GisthomingError
+        Naming an unknown method.
+    """
+    from gisthoming.evaluation.metrics import select_methods
+
+    try:
+        return select_methods(requested, available)
+    except ValueError as exc:
+        raise GisthomingError(f"--method: {exc}") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``heading`` stand-alone (``argv`` without ``heading``); return the exit status."""
-    from gisthoming.evaluation import cli
-
-    return cli.main(["heading", *(sys.argv[1:] if argv is None else argv)])
+    parser = ArgumentParser(prog="gisthoming evaluate")
+    add_heading_parser(parser.add_subparsers(dest="evaluate_command", required=True,
+                                             parser_class=ArgumentParser))
+    args = parser.parse_args(["heading", *(sys.argv[1:] if argv is None else argv)])
+    return run_command(args.func, args, "gisthoming")
 
 
 if __name__ == "__main__":

@@ -11,34 +11,17 @@ first method evaluated where ``gisthoming`` was not).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gisthoming.errors import GisthomingError
+from gisthoming.plotting import require_matplotlib
 
 if TYPE_CHECKING:
     from gisthoming.evaluation.localization import LocalizationEvaluation
 
-INSTALL_HINT = "--plot needs matplotlib: pip install 'gisthoming[plots]'"
-
-
-def require_matplotlib() -> Any:
-    """Import matplotlib with the Agg backend and return ``matplotlib.pyplot``.
-
-    Raises
-    ------
-    GisthomingError
-        If matplotlib is not installed (naming the extra to install).
-    """
-    try:
-        import matplotlib
-    except ImportError:
-        raise GisthomingError(INSTALL_HINT) from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+__all__ = ["plot_localization", "require_matplotlib"]
 
 
 def plot_localization(result: LocalizationEvaluation, path: str | Path) -> None:

@@ -1,8 +1,8 @@
-"""ROS support: a ROS 2 node (teach / repeat on topics), image message conversion, latency tool.
+"""ROS support: a ROS 2 node (teach / repeat on topics), its command line, a latency tool.
 
-Importing this package imports no ROS code; the modules that need ``rclpy`` say so:
+Importing this package imports no ROS code; the modules that need ``rclpy`` say so (the image
+message conversion, shared with the bag reader, is :mod:`gisthoming.imagemsg`):
 
-* :mod:`gisthoming.ros2.convert` -- ``sensor_msgs`` Image / CompressedImage <-> numpy (no ROS);
 * :mod:`gisthoming.ros2.params` -- :class:`~gisthoming.Config` as flat ROS parameters (no ROS);
 * :mod:`gisthoming.ros2.cli` -- ``gisthoming-ros2`` / ``gisthoming ros2`` (rclpy when run);
 * :mod:`gisthoming.ros2.node` -- :class:`~gisthoming.ros2.node.GisthomingNode` (rclpy);

@@ -19,17 +19,25 @@ precedence over ``-p``. Nothing here imports ``rclpy`` until a command runs, so
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from gisthoming.commandline import ArgumentParser, read_config_file, run_command
 from gisthoming.errors import GisthomingError
 
-EXIT_USAGE = 2
 INSTALL_HINT = (
     'the ROS 2 node needs rclpy and the ROS message packages: pip install "gisthoming[ros]"'
+)
+TEACH_DESCRIPTION = (
+    "Teach a route from the images of a camera topic. The service ~/save writes the route "
+    "file, and so does shutting the node down (Ctrl-C, SIGTERM)."
+)
+REPEAT_DESCRIPTION = (
+    "Repeat a route: steer by the images of a camera topic, publish Twist commands on "
+    "/cmd_vel and the state of each frame on /gisthoming/status; stop (zero Twist) when the "
+    "confidence is low, no fresh image arrives, or the route is finished."
 )
 
 
@@ -41,20 +49,28 @@ def _teach_arguments(p: argparse.ArgumentParser) -> None:
 def _repeat_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("route", help="route file written by a teach run")
     _common_arguments(p)
-    p.add_argument("--min-confidence", type=float, help="stop below this confidence (0.2)")
-    p.add_argument("--image-timeout", type=float,
-                   help="stop after this many seconds without a fresh image (0.5)")
-    p.add_argument("--gain", type=float, help="steering gain in 1/s (control.gain)")
-    p.add_argument("--speed", type=float, help="forward speed in m/s (control.forward_speed)")
+    p.add_argument("--min-confidence", type=float, metavar="C",
+                   help="stop (zero Twist) below this confidence (default 0.2)")
+    p.add_argument("--image-timeout", type=float, metavar="S",
+                   help="stop after this many seconds without a fresh image (default 0.5)")
+    p.add_argument("--gain", type=float,
+                   help="steering gain in 1/s (control.gain, default 1.0)")
+    p.add_argument("--speed", type=float,
+                   help="forward speed in m/s (control.forward_speed, default 0.3)")
 
 
 def _common_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--image-topic", help="camera topic (default /camera/image_raw)")
+    p.add_argument("--image-topic", metavar="TOPIC",
+                   help="camera topic (default /camera/image_raw)")
     p.add_argument("--transport", choices=("raw", "compressed"),
-                   help="sensor_msgs/Image (raw, default) or CompressedImage on TOPIC/compressed")
+                   help="sensor_msgs/Image on TOPIC (raw, the default) or CompressedImage on "
+                   "TOPIC/compressed")
     p.add_argument("--reliability", choices=("best_effort", "reliable"),
-                   help="camera subscription QoS (best_effort, the sensor-data default)")
-    p.add_argument("--config", help="JSON file with configuration sections (as gisthoming's)")
+                   help="QoS of the camera subscription (default best_effort, as for sensor "
+                   "data)")
+    p.add_argument("--config", metavar="FILE.json",
+                   help="JSON file of configuration sections, as for 'gisthoming teach "
+                   "--config'; these options and -p take precedence")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                    metavar="...", help="the rest goes to ROS (-p name:=value, -r from:=to, ...)")
 
@@ -67,15 +83,17 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
     """
     p: argparse.ArgumentParser = subparsers.add_parser(
         "ros2", help="teach or repeat as a ROS 2 node",
-        description="Teach or repeat a route as a ROS 2 node (camera topic in, /cmd_vel out).",
+        description="Teach or repeat a route as a ROS 2 node: camera images in; a route file "
+        "(teach) or Twist commands on /cmd_vel and a status topic (repeat) out. Needs the 'ros' "
+        "extra (pip install 'gisthoming[ros]').",
     )  # fmt: skip
     sub = p.add_subparsers(dest="ros2_command", required=True, parser_class=type(p))
     t = sub.add_parser("teach", help="teach from a camera topic, ~/save writes the route",
-                       description="Teach a route from a camera topic.")
+                       description=TEACH_DESCRIPTION)
     _teach_arguments(t)
     t.set_defaults(func=run, ros2_mode="teach")
     r = sub.add_parser("repeat", help="follow a route: camera topic in, /cmd_vel out",
-                       description="Repeat a route: camera topic in, /cmd_vel out.")
+                       description=REPEAT_DESCRIPTION)
     _repeat_arguments(r)
     r.set_defaults(func=run, ros2_mode="repeat")
     return p
@@ -90,8 +108,8 @@ def parameter_values(args: argparse.Namespace) -> dict[str, Any]:
         ("image_topic", "image_topic"),
         ("image_transport", "transport"),
         ("image_reliability", "reliability"),
-        ("min_confidence", "min_confidence"),
-        ("image_timeout", "image_timeout"),
+        ("safety.min_confidence", "min_confidence"),
+        ("safety.frame_timeout_s", "image_timeout"),
         ("control.gain", "gain"),
         ("control.forward_speed", "speed"),
     ):
@@ -102,13 +120,8 @@ def parameter_values(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _config_file(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise GisthomingError(f"cannot read configuration {path}: {exc.strerror}") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise GisthomingError(f"configuration {path} is not valid JSON: {exc}") from exc
-    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+    data = read_config_file(path)
+    if not all(isinstance(v, dict) for v in data.values()):
         raise GisthomingError(
             f'configuration {path} must be a JSON object of sections, e.g. {{"control": '
             '{"gain": 0.8}}'
@@ -146,20 +159,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> Any:
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_USAGE, f"{self.prog.split()[0]}: error: {message}\n")
-
-
 def build_parser(prog: str = "gisthoming-ros2") -> argparse.ArgumentParser:
     """The stand-alone parser of ``gisthoming-ros2``."""
-    p = _Parser(prog=prog, description="Teach or repeat a gisthoming route as a ROS 2 node.")
-    sub = p.add_subparsers(dest="ros2_command", required=True, parser_class=_Parser)
-    t = sub.add_parser("teach", help="teach from a camera topic, ~/save writes the route")
+    p = ArgumentParser(prog=prog,
+                       description="Teach or repeat a gisthoming route as a ROS 2 node.")
+    sub = p.add_subparsers(dest="ros2_command", required=True, parser_class=ArgumentParser)
+    t = sub.add_parser("teach", help="teach from a camera topic, ~/save writes the route",
+                       description=TEACH_DESCRIPTION)
     _teach_arguments(t)
     t.set_defaults(ros2_mode="teach")
-    r = sub.add_parser("repeat", help="follow a route: camera topic in, /cmd_vel out")
+    r = sub.add_parser("repeat", help="follow a route: camera topic in, /cmd_vel out",
+                       description=REPEAT_DESCRIPTION)
     _repeat_arguments(r)
     r.set_defaults(ros2_mode="repeat")
     return p
@@ -168,10 +178,8 @@ def build_parser(prog: str = "gisthoming-ros2") -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``gisthoming-ros2``; user errors print one line and return 2."""
     args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    try:
-        return run(args)
-    except GisthomingError as exc:
-        print(f"gisthoming-ros2: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        return 130
+    return run_command(run, args, "gisthoming-ros2")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

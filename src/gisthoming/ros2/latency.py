@@ -39,7 +39,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from gisthoming.ros2.convert import encode_raw
+from gisthoming.commandline import EXIT_USAGE, ArgumentParser
+from gisthoming.imagemsg import encode_raw
 
 WIDTH, HEIGHT = 640, 480
 
@@ -216,8 +217,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     msgs = _messages(repeat, args.transport)
     reliability = "reliable" if args.reliable else "best_effort"
     params = {"mode": "repeat", "route": str(route), "image_transport": args.transport,
-              "image_reliability": reliability, "image_timeout": 60.0,
-              "min_confidence": 0.0}  # fmt: skip
+              "image_reliability": reliability, "safety.frame_timeout_s": 60.0,
+              "safety.min_confidence": 0.0}  # fmt: skip
     context = Context()
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     child: subprocess.Popen[bytes] | None = None
@@ -226,7 +227,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         if args.two_processes:
             ros = [a for k, v in params.items() if k not in ("mode", "route")
                    for a in ("-p", f"{k}:={v}")]  # fmt: skip
-            cmd = [sys.executable, "-m", "gisthoming.ros2.node", "repeat", str(route),
+            cmd = [sys.executable, "-m", "gisthoming.ros2.cli", "repeat", str(route),
                    "--ros-args", *ros]  # fmt: skip
             with (folder / "node.log").open("w") as log:
                 child = subprocess.Popen(cmd, env=dict(os.environ), stdout=log, stderr=log)
@@ -277,16 +278,20 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
 
 def build_parser() -> argparse.ArgumentParser:
     """Arguments of the latency command."""
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="gisthoming-ros2-latency",
-        description="Image-in to Twist-out latency of the gisthoming ROS 2 node over loopback.",
+        description="Measure the image-in to Twist-out latency of the gisthoming ROS 2 node "
+        "over loopback: median, p99, mean and max over the measured frames, and the node's own "
+        "processing time. Traffic stays on this machine.",
     )
-    p.add_argument("--frames", type=int, default=300, help="frames measured (300)")
-    p.add_argument("--warmup", type=int, default=20, help="frames not measured first (20)")
+    p.add_argument("--frames", type=int, default=300, help="frames measured (default 300)")
+    p.add_argument("--warmup", type=int, default=20,
+                   help="frames sent first and not measured (default 20)")
     p.add_argument("--route", help="route file (default: taught from a rendered corridor)")
     p.add_argument("--two-processes", action="store_true",
                    help="run the node as gisthoming-ros2 in a child process")
-    p.add_argument("--transport", choices=("raw", "compressed"), default="raw")
+    p.add_argument("--transport", choices=("raw", "compressed"), default="raw",
+                   help="bgr8 Image messages, or JPEG CompressedImage (default raw)")
     p.add_argument("--reliable", action="store_true",
                    help="reliable camera QoS (publisher and node) instead of best effort")
     p.add_argument("--fastdds-large-shm", action="store_true",
@@ -301,16 +306,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Measure and print the latency; return the exit status."""
     args = build_parser().parse_args(argv)
     if args.frames < 1 or args.warmup < 0:
-        print("latency: error: need --frames >= 1 and --warmup >= 0", file=sys.stderr)
-        return 2
+        print("gisthoming-ros2-latency: error: need --frames >= 1 and --warmup >= 0",
+              file=sys.stderr)
+        return EXIT_USAGE
     try:
         result = measure(args)
     except ImportError as exc:
-        print(f'latency: error: needs rclpy: pip install "gisthoming[ros]" ({exc})',
-              file=sys.stderr)  # fmt: skip
-        return 2
+        print(f'gisthoming-ros2-latency: error: needs rclpy: pip install "gisthoming[ros]" '
+              f"({exc})", file=sys.stderr)  # fmt: skip
+        return EXIT_USAGE
     except RuntimeError as exc:
-        print(f"latency: error: {exc}", file=sys.stderr)
+        print(f"gisthoming-ros2-latency: error: {exc}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(result))

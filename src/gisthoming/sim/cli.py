@@ -4,7 +4,8 @@
                         [--video FILE.mp4] [--output RESULTS.json] [--save-route FILE]
     gisthoming simulate --world WORLD.xml --route WAYPOINTS.csv [...]
 
-Argument parsing only; the work is in :mod:`gisthoming.sim.experiment`.
+Argument parsing only; the work is in :mod:`gisthoming.sim.experiment`, and what the commands
+share is in :mod:`gisthoming.commandline`.
 """
 
 from __future__ import annotations
@@ -12,10 +13,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
+from gisthoming.commandline import check_writable, config_from_args, progress_factory
 from gisthoming.errors import GisthomingError
 
 SCENARIO_NAMES = ("hallway", "turn", "tight", "outdoor")
@@ -36,64 +37,63 @@ def add_subcommand(sub: Any) -> None:
         "simulate", help="closed-loop teach-and-repeat trials in MuJoCo",
         description="Teach a route in a simulated world under ground-truth control, then "
         "repeat it N times from perturbed starts on gisthoming's commands alone, and score "
-        "every trial against the taught path. Needs the 'sim' extra.",
+        "every trial against the taught path: success (goal reached, never too far from the "
+        "path), cross-track error (mean and max, m), goal error, segments reached and frames "
+        "per second. Prints a table (or JSON); exit status 0 when every trial succeeded, 1 "
+        "otherwise. Needs the 'sim' extra (pip install 'gisthoming[sim]').",
     )
     s.add_argument("scenario", nargs="?", choices=SCENARIO_NAMES,
                    help="built-in world (or give --world and --route)")
     s.add_argument("--world", metavar="FILE.xml", help="your own MJCF world (environment only)")
     s.add_argument("--route", metavar="FILE.csv", help="waypoints of your world: x, y rows (m)")
     s.add_argument("--trials", type=int, default=5, help="repeat trials (default 5)")
-    s.add_argument("--seed", type=int, default=0, help="seed of worlds, noise, offsets (0)")
-    s.add_argument("--length", type=float, metavar="M", help="use only the first M metres")
+    s.add_argument("--seed", type=int, default=0,
+                   help="seed of the worlds, noise and start offsets (default 0)")
+    s.add_argument("--length", type=float, metavar="M",
+                   help="use only the first M metres of the route")
     s.add_argument("--teach-lighting", metavar="NAME",
                    help="lighting of the teach run (outdoor: afternoon; indoor: indoor)")
     s.add_argument("--repeat-lighting", metavar="NAME",
                    help="lighting of the repeats (outdoor: morning; also afternoon, "
                    "afternoon_shadowmap; indoor: indoor, indoor_dim)")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
-    s.add_argument("--output", metavar="FILE.json", help="write settings, per-trial results")
+    s.add_argument("--output", metavar="FILE.json",
+                   help="write the settings, per-trial results and trajectories as JSON")
     s.add_argument("--plot", metavar="FILE.png", help="top-down plot of taught and repeated paths")
     s.add_argument("--video", metavar="FILE.mp4",
                    help="dashboard of the first trial: FILE.mp4/.avi, or a folder for PNG frames")
     s.add_argument("--save-route", metavar="FILE.route", help="write the taught route")
-    s.add_argument("--paths", type=_offsets, help="window offsets in px (-75,0,75; 0 = one path)")
-    s.add_argument("--threshold", type=float, help="segment threshold in rad (0.1)")
+    s.add_argument("--paths", type=_offsets, metavar="PX,PX,...",
+                   help="window centre offsets in px (default -75,0,75; 0 = one path)")
+    s.add_argument("--threshold", type=float, metavar="RAD",
+                   help="segment threshold of the taught route in rad (default 0.1)")
     s.add_argument("--config", metavar="FILE.json",
                    help="gisthoming configuration sections, as for 'gisthoming teach --config'")
     s.add_argument("--thesis", action="store_true",
                    help="repeat with the thesis's Algorithm 2 (no gisthoming improvements)")
-    s.add_argument("--lateral", type=float, default=0.3, help="largest start offset, m (0.3)")
-    s.add_argument("--yaw", type=float, default=10.0, help="largest start yaw offset, deg (10)")
-    s.add_argument("--noise", type=float, default=0.05, help="wheel speed noise, relative (0.05)")
-    s.add_argument("--slip", type=float, default=0.03, help="largest wheel slip, relative (0.03)")
+    s.add_argument("--lateral", type=float, default=0.3, metavar="M",
+                   help="largest sideways start offset in m (default 0.3)")
+    s.add_argument("--yaw", type=float, default=10.0, metavar="DEG",
+                   help="largest start yaw offset in degrees (default 10)")
+    s.add_argument("--noise", type=float, default=0.05,
+                   help="wheel speed noise, relative (default 0.05)")
+    s.add_argument("--slip", type=float, default=0.03,
+                   help="largest wheel slip, relative (default 0.03)")
     s.add_argument("--camera-only", action="store_true",
                    help="teach from the frames and their stamps alone (no speeds or turn rates, "
                    "as a camera without odometry): the repeat estimates its pace")
-    s.add_argument("--width", type=int, default=640, help="camera width (640)")
-    s.add_argument("--height", type=int, default=480, help="camera height (480)")
-    s.add_argument("--hfov", type=float, default=60.0, help="horizontal field of view, deg (60)")
-    s.add_argument("--goal-tolerance", type=float, default=0.5, help="success: goal within m")
-    s.add_argument("--path-tolerance", type=float, default=1.0,
-                   help="success: never further from the taught path than m")
+    s.add_argument("--width", type=int, default=640, help="camera width in px (default 640)")
+    s.add_argument("--height", type=int, default=480, help="camera height in px (default 480)")
+    s.add_argument("--hfov", type=float, default=60.0, metavar="DEG",
+                   help="horizontal field of view in degrees (default 60)")
+    s.add_argument("--goal-tolerance", type=float, default=0.5, metavar="M",
+                   help="a trial succeeds only if it ends within M metres of the goal "
+                   "(default 0.5)")
+    s.add_argument("--path-tolerance", type=float, default=1.0, metavar="M",
+                   help="a trial succeeds only if it never strays more than M metres from the "
+                   "taught path (default 1.0)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_simulate)
-
-
-def _progress(quiet: bool) -> Any:
-    from tqdm import tqdm
-
-    def factory(total: int | None, desc: str) -> Any:
-        return tqdm(total=total, desc=desc, unit="frame", disable=quiet or None, file=sys.stderr,
-                    dynamic_ncols=True, leave=False)
-
-    return factory
-
-
-def _check_output(path: Path) -> None:
-    if path.is_dir():
-        raise GisthomingError(f"output {path} is a folder; give a file name")
-    if not path.parent.resolve().is_dir():
-        raise GisthomingError(f"cannot write {path}: folder {path.parent} does not exist")
 
 
 def trial_config(args: argparse.Namespace) -> Any:
@@ -132,9 +132,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.video and Path(args.video).suffix.lower() in (".mp4", ".avi"):
         outputs.append(Path(args.video))
     for path in outputs:
-        _check_output(path)
+        check_writable(path)
     if args.plot:
-        from gisthoming.evaluation.plots import require_matplotlib
+        from gisthoming.plotting import require_matplotlib
 
         require_matplotlib()  # fail now, not after the trials
     tc = trial_config(args)
@@ -143,9 +143,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         changes["teach.path_offsets"] = args.paths
     if args.threshold is not None:
         changes["teach.threshold_rad"] = args.threshold
-    from gisthoming.cli import _config_from_args
-
-    base = _config_from_args(argparse.Namespace(config=args.config))
+    base = config_from_args(argparse.Namespace(config=args.config))
     config = base.replace(**changes) if changes else base
     if args.thesis:
         config = config.thesis()
@@ -172,7 +170,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     try:
         report = run_experiment(teach_scene, repeat_scene, trials=args.trials, seed=args.seed,
                                 config=config, trial=tc,
-                                progress=_progress(args.quiet),
+                                progress=progress_factory(args.quiet),
                                 watch=watch if args.video else None)
     except BaseException:
         for r in recorders:
@@ -187,7 +185,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.plot:
         _plot(report, teach_scene, tc, Path(args.plot))
     if args.output:
-        from gisthoming.evaluation.cli import write_json_atomic
+        from gisthoming.jsonio import write_json_atomic
 
         data = report.to_dict()
         data["taught_path"] = report.teach.trajectory.round(4).tolist()

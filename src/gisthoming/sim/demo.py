@@ -33,8 +33,8 @@ def run_sim_demo(out: Path, *, scenario: str = DEFAULT_SCENARIO, quiet: bool = F
     """Run the demo into ``out``; return 0 if the repeat reached the goal, else 1."""
     from tqdm import tqdm
 
-    from gisthoming.evaluation.cli import write_json_atomic
-    from gisthoming.evaluation.plots import require_matplotlib
+    from gisthoming.jsonio import write_json_atomic
+    from gisthoming.plotting import require_matplotlib
     from gisthoming.sim.cli import table
     from gisthoming.sim.engine import Simulator
     from gisthoming.sim.plots import plot_top_down

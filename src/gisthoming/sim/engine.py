@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gisthoming.errors import SimulationError
+from gisthoming.sim.errors import SimulationError
 from gisthoming.sim.robot import Pose
 from gisthoming.sim.scoring import Polyline
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from gisthoming.errors import GisthomingError
-from gisthoming.evaluation.plots import require_matplotlib
+from gisthoming.plotting import require_matplotlib
 from gisthoming.sim.engine import Footprint
 from gisthoming.sim.runs import Trial
 

@@ -7,7 +7,9 @@ works on the simulator: ``gisthoming teach sim:outdoor -o park.route``, then
 under the other lighting; closed-loop repeats are ``gisthoming simulate``).
 
 Frames carry the simulated time as ``timestamp`` and the follower's command as
-``forward_speed`` / ``turn_rate``. Importing this module does not import MuJoCo.
+``forward_speed`` / ``turn_rate``. :func:`gisthoming.sources.open_source` finds :func:`open_sim`
+through the ``sim`` entry point of the ``gisthoming.sources`` group. Importing this module does
+not import MuJoCo.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 from gisthoming.errors import SourceError
 from gisthoming.sim.engine import CameraConfig, SceneSource
 from gisthoming.sim.robot import DiffDrive, DriveConfig, PathFollower, start_pose
-from gisthoming.sources import BaseSource, Frame, register_source
+from gisthoming.sources import BaseSource, Frame
 
 
 class SimulatedDrive(BaseSource):
@@ -71,7 +73,7 @@ class SimulatedDrive(BaseSource):
 
 
 def open_sim(rest: str) -> SimulatedDrive:
-    """Opener of ``sim:SCENARIO[@LIGHTING][#SEED]``."""
+    """Opener of ``sim:SCENARIO[@LIGHTING][#SEED]`` (entry point of ``gisthoming.sources``)."""
     from gisthoming.errors import ConfigError
     from gisthoming.sim.worlds import SCENARIOS, build_world
 
@@ -91,6 +93,3 @@ def open_sim(rest: str) -> SimulatedDrive:
     scene = SceneSource(name=name, waypoints=w.waypoints, mjcf=w.mjcf, assets=w.assets,
                         lighting=w.lighting)
     return SimulatedDrive(scene, seed=seed)
-
-
-register_source("sim", open_sim)

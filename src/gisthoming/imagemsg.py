@@ -1,4 +1,4 @@
-"""ROS image messages <-> numpy images, without ROS: for bag files and for the rclpy node.
+"""ROS image messages <-> numpy images, without ROS: for bag files, the ROS 2 node and tools.
 
 The functions read the fields every ROS 1 and ROS 2 ``sensor_msgs/Image`` and
 ``sensor_msgs/CompressedImage`` message has (``height``, ``width``, ``encoding``,

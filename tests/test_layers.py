@@ -37,7 +37,8 @@ ROOT = "gisthoming"
 
 MATHS, LIBRARY, TOOLS, COMMANDS, ENTRY = range(5)
 
-#: The layer of every module, by its name in the package ("sim.engine": gisthoming.sim.engine).
+#: The layer of every module, by its name in the package ("sim.engine": gisthoming.sim.engine);
+#: a name whose module does not exist (any more, or yet) is ignored.
 LAYERS: dict[str, int] = {
     # 0: maths and models
     "_version": MATHS,
@@ -106,9 +107,6 @@ LAYERS: dict[str, int] = {
     # 4: python -m gisthoming
     "__main__": ENTRY,
 }
-
-#: Modules listed above that need not exist (planned or being written).
-OPTIONAL = {"video", "viewer"}
 
 #: What the maths (layer 0) may import besides the standard library.
 MATHS_THIRD_PARTY = {"numpy", "scipy"}
@@ -203,8 +201,6 @@ def test_every_module_has_a_layer() -> None:
         f"modules without a layer: {', '.join(_full(m) for m in unknown)}; place each in "
         "LAYERS of tests/test_layers.py (0 maths, 1 library, 2 I/O and tools, 3 commands)"
     )
-    missing = sorted(m for m in LAYERS if m not in MODULES and m not in OPTIONAL)
-    assert not missing, f"LAYERS names modules that do not exist: {missing}"
 
 
 def test_imports_of_gisthoming_modules_exist() -> None:

@@ -306,7 +306,8 @@ def test_repeat_on_the_teach_frames_finishes(
     assert summary["segments"] == default_info["segments"]
     assert summary["finished"] is True and summary["progress"] == 1.0
     # A route taught from image files records no motion: the pace belief localizes.
-    assert summary["motion_prior"].startswith("pace")
+    assert summary["localization"].startswith("progress belief at about one taught frame")
+    assert summary["actions"]["drive"] + summary["actions"].get("finished", 0) <= N_FRAMES
     assert summary["final_segments"] == [s - 1 for s in default_info["segments"]]
     last = records[-1]
     assert last["finished"] is True and last["progress"] == 1.0
@@ -320,7 +321,36 @@ def test_summary_text_without_jsonl(route: Path, folders: tuple[Path, Path]) -> 
     result = ok(run_cli("repeat", route, folders[0], "-q"))
     assert result.stdout.startswith(f"repeated {N_FRAMES} frames")
     assert "progress 100.0%" in result.stdout and "finished at frame" in result.stdout
-    assert len(result.stdout.splitlines()) == 1
+    lines = result.stdout.splitlines()
+    assert len(lines) == 3
+    drive = int(lines[1].split("actions: ")[1].split(" drive")[0])
+    finished = int(lines[1].split(", ")[-1].split(" finished")[0])
+    assert drive + finished == N_FRAMES and finished >= 1
+    assert lines[2].startswith("localization: progress belief")
+
+
+def test_repeat_config_thesis_and_safety(route: Path, folders: tuple[Path, Path],
+                                        tmp_path: Path) -> None:
+    """repeat --config sets the repeat, control and safety sections; --thesis the thesis's
+    repeat; a lost robot (min_confidence above every confidence) is sent nothing."""
+    cfg = tmp_path / "strict.json"
+    cfg.write_text('{"safety": {"min_confidence": 1.0}, "control": {"gain": 2.0}}',
+                   encoding="utf-8")
+    log = tmp_path / "strict.jsonl"
+    ok(run_cli("repeat", route, folders[0], "--config", cfg, "--jsonl", log, "-q"))
+    records = [json.loads(line) for line in log.read_text(encoding="utf-8").splitlines()]
+    assert {r["action"] for r in records} <= {"lost", "finished"}
+    assert any(r["action"] == "lost" for r in records)
+    assert all(r["linear_velocity"] == 0 and r["angular_velocity"] == 0 for r in records)
+    thesis = json.loads(ok(run_cli("repeat", route, folders[0], "--thesis", "--json-summary",
+                                   "-q")).stdout)
+    assert thesis["localization"].startswith("local window")
+    assert "independent paths" in thesis["localization"]
+    bad = tmp_path / "teach.json"
+    bad.write_text('{"teach": {"threshold_rad": 0.2}}', encoding="utf-8")
+    refused = run_cli("repeat", route, folders[0], "--config", bad, "-q")
+    assert refused.returncode == 2
+    assert "fixed by the route" in refused.stderr and len(refused.stderr.splitlines()) == 1
 
 
 @pytest.mark.parametrize(

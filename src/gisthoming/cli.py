@@ -21,6 +21,7 @@ from typing import IO, TYPE_CHECKING
 from gisthoming._version import __version__
 from gisthoming.commandline import (
     ArgumentParser,
+    check_writable,
     config_from_args,
     progress_bar,
     run_command,
@@ -28,6 +29,7 @@ from gisthoming.commandline import (
 from gisthoming.errors import GisthomingError
 
 if TYPE_CHECKING:
+    from gisthoming.config import Config
     from gisthoming.route import TaughtMotion
     from gisthoming.sources import Frame
 
@@ -116,109 +118,137 @@ def _recorded_distance(previous: Frame | None, frame: Frame) -> float:
     return abs(previous.forward_speed) * max(0.0, frame.timestamp - previous.timestamp)
 
 
+def repeat_config(route_config: Config, args: argparse.Namespace) -> Config:
+    """The configuration ``repeat`` runs with: the route's, changed by the options.
+
+    ``--thesis`` takes the thesis's repeat and control settings; ``--config FILE.json`` may set
+    the ``repeat``, ``control`` and ``safety`` sections (the others are fixed by the route);
+    ``--gain``, ``--speed``, ``--max-angular`` and ``--min-confidence`` come last.
+    """
+    from gisthoming.commandline import read_config_file
+    from gisthoming.config import REPEAT_SECTIONS, THESIS_SETTINGS, Config
+
+    cfg = route_config
+    if args.thesis:
+        cfg = cfg.replace(**{k: v for k, v in THESIS_SETTINGS.items()
+                             if k.partition(".")[0] in REPEAT_SECTIONS})
+    if args.config:
+        data = read_config_file(Path(args.config))
+        fixed = sorted(set(data) - set(REPEAT_SECTIONS))
+        if fixed:
+            raise GisthomingError(
+                f"configuration {args.config}: repeat may change only the "
+                f"{', '.join(REPEAT_SECTIONS)} sections; {', '.join(fixed)} are fixed by the "
+                "route (teach again to change them)")
+        merged = cfg.to_dict()
+        for section, values in data.items():
+            if not isinstance(values, dict):
+                raise GisthomingError(f"configuration section {section!r} must be a mapping")
+            merged[section].update(values)
+        cfg = Config.from_dict(merged)
+    overrides = {
+        "control.gain": args.gain,
+        "control.forward_speed": args.speed,
+        "control.max_angular": args.max_angular,
+        "safety.min_confidence": args.min_confidence,
+    }
+    changes = {k: v for k, v in overrides.items() if v is not None}
+    return cfg.replace(**changes) if changes else cfg
+
+
 def cmd_repeat(args: argparse.Namespace) -> int:
     """Follow a route on a frame source, printing per-frame results."""
     import dataclasses
 
+    from gisthoming.loop import JsonLinesLog, LoopStep, Observer, RobotLoop
     from gisthoming.repeat import Repeater
     from gisthoming.routefile import load_route
     from gisthoming.sources import open_source
 
     route = load_route(args.route)
-    cfg = route.config
-    overrides = {
-        "repeat.fusion": args.fusion,
-        "repeat.heading_similarity": args.heading_similarity,
-        "repeat.heading_template": args.heading_template,
-        "repeat.localize_at": args.localize_at,
-        "repeat.refine_heading": False if args.no_refine else None,
-        "control.gain": args.gain,
-        "control.forward_speed": args.speed,
-        "control.max_angular": args.max_angular,
-    }
-    changes = {k: v for k, v in overrides.items() if v is not None}
-    if changes:
-        cfg = cfg.replace(**changes)
-    # Recorded frames moved as the recording robot drove, not as this Repeater commands: the
-    # progress belief (repeat.motion_prior) moves by the recorded speed when the source has
-    # one, and is off otherwise; the pace belief (repeat.pace_prior, a route without recorded
-    # motion) is told the recording drove on at full speed.
-    repeater: Repeater | None = None
-    motion = "off: the route recorded no motion"
-    previous: Frame | None = None
-    last = None
-    first_finished = None
-    frames = 0
+    cfg = repeat_config(route.config, args)
+    if args.view:
+        check_writable(Path(args.view))
+    warnings: list[str] = []
     with (
         open_source(args.source) as source,
         _jsonl(args.jsonl) as sink,
         progress_bar(source.length, "repeat", args.quiet or args.jsonl == "-") as bar,
     ):
-        for frame in source:
-            if repeater is None:
-                recorded = frame.forward_speed is not None and frame.timestamp is not None
-                rcfg = cfg.repeat if recorded else dataclasses.replace(
-                    cfg.repeat, motion_prior=False)
-                repeater = Repeater(route, repeat=rcfg, control=cfg.control)
-                if repeater.uses_motion:
-                    motion = "on: the distance the recording drove (speed x time)"
-                elif repeater.estimates_pace:
-                    motion = "pace: about one taught frame per frame, pace from the views"
-                elif cfg.repeat.motion_prior and not recorded:
-                    motion = "off: the source records no speed"
-                elif not cfg.repeat.motion_prior:
-                    motion = "off: repeat.motion_prior is false"
-            travelled = None
-            if repeater.uses_motion:
-                travelled = _recorded_distance(previous, frame)
-            result = repeater.step(frame.image, stamp=frame.timestamp, travelled=travelled)
-            if repeater.estimates_pace:
-                repeater.sent(repeater.config.control.forward_speed)
-            previous = frame
-            frames += 1
-            if result.finished and first_finished is None:
-                first_finished = result.frame
-            if sink is not None:
-                record = result.to_dict(curves=args.curves)
-                record["name"] = frame.name
-                if frame.timestamp is not None:
-                    record["timestamp"] = frame.timestamp
-                sink.write(json.dumps(record) + "\n")
-            bar.update(1)
-            bar.set_postfix(segment=result.segment, progress=f"{result.progress:.2f}")
-            last = result
+        frames = iter(source)
+        first = next(frames, None)
+        if first is None:
+            raise GisthomingError(f"{source.description} gave no frames")
+        # Recorded frames moved as the recording drove, not as the loop commands: the belief
+        # by distance needs the recorded speeds (off without them); the pace belief is told
+        # the recording drove on at full speed (RobotLoop replay).
+        repeater = Repeater(route, repeat=cfg.repeat, control=cfg.control)
+        if repeater.uses_motion and (first.forward_speed is None or first.timestamp is None):
+            repeater = Repeater(route, control=cfg.control,
+                                repeat=dataclasses.replace(cfg.repeat, progress_belief=False))
+
+        class _Bar:
+            def on_step(self, step: LoopStep) -> None:
+                bar.update(1)
+                if step.result is not None:
+                    bar.set_postfix(segment=step.result.segment,
+                                    progress=f"{step.result.progress:.2f}")
+
+            def close(self) -> None:
+                pass
+
+        observers: list[Observer] = [_Bar()]
+        if sink is not None:
+            observers.append(JsonLinesLog(sink, curves=args.curves))
+        if args.view:
+            from gisthoming.viewer import RerunViewer
+
+            observers.append(RerunViewer(route, args.view))
+        loop = RobotLoop(repeater, cfg.safety, observers=observers, replay=True,
+                         warn=warnings.append)
+        summary = loop.run(_chain(first, frames))
         description = source.description
-    if last is None:
-        raise GisthomingError(f"{description} gave no frames")
-    summary = {
-        "frames": frames,
-        "final_segments": [p.segment for p in last.paths],
-        "segments": list(route.segments),
-        "progress": round(last.progress, 4),
-        "finished": last.finished,
-        "finished_at_frame": first_finished,
-        "motion_prior": motion,
-        "pace": None if repeater is None or repeater.pace is None else round(repeater.pace, 4),
-    }
-    if repeater is not None and repeater.pace_at_limit:
-        print(f"gisthoming: warning: the pace along the route ended at the limit of "
-              f"repeat.pace_range ({repeater.config.repeat.pace_range:g}): the recording moved "
-              "at another pace than the route was taught; widen repeat.pace_range",
-              file=sys.stderr)
+    last = summary.last
+    assert last is not None
+    for text in warnings:
+        print(f"gisthoming: warning: {text}", file=sys.stderr)
     out = sys.stderr if args.jsonl == "-" else sys.stdout
+    localization = repeater.localization
+    if repeater.uses_motion:
+        localization += " (the distance the recording drove: speed x time)"
+    elif cfg.repeat.progress_belief and not repeater.estimates_pace:
+        localization += " (the source records no speed for the progress belief)"
+    actions = {k: v for k, v in summary.actions.items() if v}
     if args.json_summary:
-        print(json.dumps(summary), file=out)
+        print(json.dumps({
+            "frames": summary.frames,
+            "final_segments": [p.segment for p in last.paths],
+            "segments": list(route.segments),
+            "progress": round(last.progress, 4),
+            "finished": last.finished,
+            "finished_at_frame": summary.finished_at,
+            "actions": actions,
+            "localization": localization,
+            "pace": None if repeater.pace is None else round(repeater.pace, 4),
+        }), file=out)
     else:
-        state = f"finished at frame {first_finished}" if last.finished else "not finished"
+        state = (f"finished at frame {summary.finished_at}" if last.finished
+                 else "not finished")
         where = ", ".join(
             f"{p.segment + 1}/{n}" for p, n in zip(last.paths, route.segments, strict=True)
         )
+        stops = ", ".join(f"{v} {k}" for k, v in actions.items())
         print(
-            f"repeated {frames} frames of {description}: progress {last.progress:.1%}, "
-            f"segments {where}, {state}",
+            f"repeated {summary.frames} frames of {description}: progress {last.progress:.1%}, "
+            f"segments {where}, {state}\nactions: {stops}\nlocalization: {localization}",
             file=out,
         )
     return 0
+
+
+def _chain(first: Frame, rest: Iterator[Frame]) -> Iterator[Frame]:
+    yield first
+    yield from rest
 
 
 # --- info ------------------------------------------------------------------------------------
@@ -362,13 +392,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     (no MuJoCo needed).
     """
     if args.synthetic:
+        if args.view:
+            raise GisthomingError("--view records the simulated robot; it does not go with "
+                                  "--synthetic")
         from gisthoming.demo import run_demo
 
         return run_demo(Path(args.out), quiet=args.quiet, thesis=args.thesis)
     from gisthoming.sim.demo import run_sim_demo
 
     return run_sim_demo(Path(args.out), scenario=args.scenario, quiet=args.quiet,
-                        thesis=args.thesis)
+                        thesis=args.thesis, view=Path(args.view) if args.view else None)
 
 
 # --- parser ----------------------------------------------------------------------------------
@@ -411,27 +444,32 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_teach)
 
-    r = sub.add_parser("repeat", help="follow a route on frames", description=cmd_repeat.__doc__)
+    r = sub.add_parser(
+        "repeat", help="follow a route on frames",
+        description="Follow a taught route on recorded or live frames through the robot loop "
+        "(the same safety policy as the simulator and the ROS 2 node) and print where along the "
+        "route each frame is, the heading, and what the robot would be sent.")
     r.add_argument("route", help="route file written by 'gisthoming teach'")
     r.add_argument("source", help=sources)
-    r.add_argument("--jsonl", help="write one JSON object per frame to FILE ('-' = stdout)")
+    r.add_argument("--jsonl", metavar="FILE",
+                   help="write one JSON object per frame to FILE ('-' = stdout)")
     r.add_argument("--curves", action="store_true", help="include similarity curves in --jsonl")
     r.add_argument("--json-summary", action="store_true", help="print the summary as JSON")
-    r.add_argument("--fusion", choices=("combined", "weighted_mean", "weighted_median", "centre"),
-                   help="how the paths' searches give the heading (combined; thesis: "
-                   "weighted_mean)")
-    r.add_argument("--heading-similarity", choices=("normalized", "cosine"),
-                   help="similarity of the heading search (normalized; thesis: cosine)")
-    r.add_argument("--heading-template", choices=("fine", "keyframe"),
-                   help="what the heading search compares (fine: the route's heading "
-                   "templates; thesis: keyframe)")
-    r.add_argument("--localize-at", choices=("aligned", "fused", "path"),
-                   help="window position for localization (path = thesis Algorithm 2)")
-    r.add_argument("--no-refine", action="store_true",
-                   help="heading from the segment before localization (thesis order)")
-    r.add_argument("--gain", type=float, help="steering gain in 1/s (default 1.0)")
+    r.add_argument("--config", metavar="FILE.json",
+                   help="repeat, control and safety settings (JSON sections; default: the "
+                   "route's)")
+    r.add_argument("--thesis", action="store_true",
+                   help="repeat with the thesis's method (Algorithm 2, cosine heading of the "
+                   "keyframes, weighted mean, P control)")
+    r.add_argument("--gain", type=float, help="steering gain in 1/s (default: the route's, 1.0)")
     r.add_argument("--speed", type=float, help="forward speed in m/s (default 0.3)")
-    r.add_argument("--max-angular", type=float, help="angular velocity limit in rad/s (0.6)")
+    r.add_argument("--max-angular", type=float,
+                   help="angular velocity limit in rad/s (default 0.6)")
+    r.add_argument("--min-confidence", type=float,
+                   help="below this confidence the robot is lost and stops (default 0.2)")
+    r.add_argument("--view", metavar="FILE.rrd",
+                   help="record a live-view file to open with 'rerun FILE.rrd' (needs the "
+                   "'view' extra)")
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_repeat)
 
@@ -490,6 +528,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="repeat with the thesis's Algorithm 2 (localize at each path's own "
                    "offset, heading from the previous segment) and the thesis's heading "
                    "(keyframes, cosine, weighted mean)")
+    d.add_argument("--view", metavar="FILE.rrd",
+                   help="also record the repeat for the Rerun viewer: open it with 'rerun "
+                   "FILE.rrd' (needs the 'view' extra)")
     d.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_demo)
 

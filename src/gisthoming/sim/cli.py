@@ -1,7 +1,8 @@
 """``gisthoming simulate``: closed-loop teach-and-repeat trials in MuJoCo.
 
     gisthoming simulate SCENARIO [--trials N] [--seed S] [--json] [--plot FILE.png]
-                        [--video FILE.mp4] [--output RESULTS.json] [--save-route FILE]
+                        [--video FILE.mp4] [--view FILE.rrd] [--output RESULTS.json]
+                        [--save-route FILE]
     gisthoming simulate --world WORLD.xml --route WAYPOINTS.csv [...]
 
 Argument parsing only; the work is in :mod:`gisthoming.sim.experiment`, and what the commands
@@ -13,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -61,7 +63,13 @@ def add_subcommand(sub: Any) -> None:
                    help="write the settings, per-trial results and trajectories as JSON")
     s.add_argument("--plot", metavar="FILE.png", help="top-down plot of taught and repeated paths")
     s.add_argument("--video", metavar="FILE.mp4",
-                   help="dashboard of the first trial: FILE.mp4/.avi, or a folder for PNG frames")
+                   help="dashboard of the first trial: FILE.mp4 (H.264 where imageio-ffmpeg is "
+                   "installed), FILE.avi, or a folder for PNG frames")
+    s.add_argument("--video-every", type=int, default=1, metavar="N",
+                   help="keep one frame in N in the video (default 1: all)")
+    s.add_argument("--view", metavar="FILE.rrd",
+                   help="record the first trial for the Rerun viewer: open it with 'rerun "
+                   "FILE.rrd' (needs the 'view' extra)")
     s.add_argument("--save-route", metavar="FILE.route", help="write the taught route")
     s.add_argument("--paths", type=_offsets, metavar="PX,PX,...",
                    help="window centre offsets in px (default -75,0,75; 0 = one path)")
@@ -117,8 +125,9 @@ def trial_config(args: argparse.Namespace) -> Any:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run the trials; print the table (or JSON); exit 0 when every trial succeeded, else 1."""
+    from gisthoming.dashboard import DashboardRecorder
+    from gisthoming.loop import Observer
     from gisthoming.sim.experiment import builtin_scenes, run_experiment, truncate
-    from gisthoming.sim.recording import DashboardRecorder
 
     if (args.world is None) != (args.route is None):
         raise GisthomingError("--world and --route go together (an MJCF file and a CSV file)")
@@ -128,9 +137,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise GisthomingError("give either a scenario or --world/--route, not both")
     if args.trials < 1:
         raise GisthomingError(f"--trials must be >= 1, got {args.trials}")
+    if args.video_every < 1:
+        raise GisthomingError(f"--video-every must be >= 1, got {args.video_every}")
     outputs = [Path(p) for p in (args.output, args.plot, args.save_route) if p]
     if args.video and Path(args.video).suffix.lower() in (".mp4", ".avi"):
         outputs.append(Path(args.video))
+    if args.view:
+        from gisthoming.viewer import require_rerun
+
+        require_rerun()  # fail now, not after the teach run
+        outputs.append(Path(args.view))
     for path in outputs:
         check_writable(path)
     if args.plot:
@@ -162,20 +178,31 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             teach_lighting=args.teach_lighting, repeat_lighting=args.repeat_lighting,
         )
     recorders: list[DashboardRecorder] = []
+    viewers: list[Observer] = []
 
-    def watch(route: Any) -> DashboardRecorder:
-        recorders.append(DashboardRecorder(route.segments, args.video, fps=tc.camera.rate_hz))
-        return recorders[0]
+    def watch(route: Any, trajectory: Any) -> list[Observer]:
+        if args.video:
+            recorders.append(DashboardRecorder(route.segments, args.video,
+                                               fps=tc.camera.rate_hz, every=args.video_every,
+                                               warn=warn))
+        if args.view:
+            from gisthoming.viewer import RerunViewer
+
+            viewers.append(RerunViewer(route, args.view, taught_path=trajectory))
+        return [*recorders, *viewers]
 
     try:
         report = run_experiment(teach_scene, repeat_scene, trials=args.trials, seed=args.seed,
                                 config=config, trial=tc,
                                 progress=progress_factory(args.quiet),
-                                watch=watch if args.video else None)
+                                watch=watch if args.video or args.view else None)
     except BaseException:
         for r in recorders:
             r.discard()
         raise
+    finally:
+        for v in viewers:
+            v.close()
     for r in recorders:
         r.close()
     if args.save_route:
@@ -196,10 +223,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         print(table(report))
         for what, path in (("results", args.output), ("plot", args.plot),
-                           ("video", args.video), ("route", args.save_route)):
+                           ("video", args.video), ("live view", args.view),
+                           ("route", args.save_route)):
             if path:
                 print(f"wrote {what} {path}")
     return 0 if report.summary.successes == report.summary.trials else 1
+
+
+def warn(text: str) -> None:
+    """Print a one-line warning."""
+    print(f"gisthoming: warning: {text}", file=sys.stderr)
 
 
 def _plot(report: Any, scene: Any, tc: Any, path: Path) -> None:

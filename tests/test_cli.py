@@ -956,3 +956,16 @@ def test_demo_writes_route_log_and_picture(tmp_path: Path) -> None:
     assert info_json(out / "corridor.route")["bytes"] == (out / "corridor.route").stat().st_size
     picture = cv2.imread(str(out / "dashboard.png"))
     assert picture is not None and picture.shape[1] == 2 * 640
+
+
+def test_repeat_records_a_video_and_a_live_view(route: Path, folders: tuple[Path, Path],
+                                               tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    video, view = tmp_path / "dash.mp4", tmp_path / "run.rrd"
+    ok(run_cli("repeat", route, folders[1], "--video", video, "--view", view, "-q"))
+    cap = cv2.VideoCapture(str(video))
+    frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    cap.release()
+    assert frames == N_FRAMES
+    assert view.stat().st_size > 10_000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dash.mp4", "run.rrd"]  # no temp

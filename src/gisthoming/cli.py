@@ -169,6 +169,8 @@ def cmd_repeat(args: argparse.Namespace) -> int:
     cfg = repeat_config(route.config, args)
     if args.view:
         check_writable(Path(args.view))
+    if args.video and Path(args.video).suffix.lower() in (".mp4", ".avi"):
+        check_writable(Path(args.video))
     warnings: list[str] = []
     with (
         open_source(args.source) as source,
@@ -204,9 +206,21 @@ def cmd_repeat(args: argparse.Namespace) -> int:
             from gisthoming.viewer import RerunViewer
 
             observers.append(RerunViewer(route, args.view))
+        recorder = None
+        if args.video:
+            from gisthoming.dashboard import DashboardRecorder
+
+            recorder = DashboardRecorder(route.segments, args.video, fps=10.0,
+                                         warn=warnings.append)
+            observers.append(recorder)
         loop = RobotLoop(repeater, cfg.safety, observers=observers, replay=True,
                          warn=warnings.append)
-        summary = loop.run(_chain(first, frames))
+        try:
+            summary = loop.run(_chain(first, frames))
+        except BaseException:
+            if recorder is not None:
+                recorder.discard()
+            raise
         description = source.description
     last = summary.last
     assert last is not None
@@ -467,6 +481,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="angular velocity limit in rad/s (default 0.6)")
     r.add_argument("--min-confidence", type=float,
                    help="below this confidence the robot is lost and stops (default 0.2)")
+    r.add_argument("--video", metavar="FILE.mp4",
+                   help="dashboard of every frame: FILE.mp4 (H.264 where imageio-ffmpeg is "
+                   "installed), FILE.avi, or a folder for PNG frames")
     r.add_argument("--view", metavar="FILE.rrd",
                    help="record a live-view file to open with 'rerun FILE.rrd' (needs the "
                    "'view' extra)")

@@ -142,7 +142,11 @@ class Observer(Protocol):
         """Called after every step, with what the robot was sent."""
 
     def close(self) -> None:
-        """Called once when the loop is closed."""
+        """Called once when the loop is closed.
+
+        An observer may also have ``attach(loop)``: the loop then calls it when it is made,
+        so that the observer can look at the loop's Repeater (e.g. its progress belief).
+        """
 
 
 class JsonLinesLog:
@@ -215,6 +219,10 @@ class RobotLoop:
         self._warn = warn
         self._last_action: Action | None = None
         self._pace_limit_frames = 0
+        for observer in self.observers:
+            attach = getattr(observer, "attach", None)
+            if callable(attach):
+                attach(self)
 
     # --- one step ---------------------------------------------------------------------------
 

@@ -61,6 +61,7 @@ LAYERS: dict[str, int] = {
     "repeat": LIBRARY,
     "routefile": LIBRARY,
     "sources": LIBRARY,
+    "imagesize": LIBRARY,
     "imagemsg": LIBRARY,
     "loop": LIBRARY,
     "plotting": LIBRARY,

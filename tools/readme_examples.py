@@ -248,8 +248,16 @@ def files() -> list[Path]:
 
 
 def regenerate(text: str, make: Callable[[str], str]) -> str:
-    """``text`` with every generated block's body replaced by ``make(name)``."""
-    return BLOCK.sub(lambda m: m.group(1) + make(m.group("name")) + m.group(4), text)
+    """``text`` with every generated block's body replaced by ``make(name)``.
+
+    A block that is :func:`same` as what it would become is kept as it is, so that a run does
+    not rewrite the files for a route size a few bytes off.
+    """
+    def body(m: re.Match[str]) -> str:
+        new, old = make(m.group("name")), m.group("body")
+        return m.group(1) + (old if same(new, old) else new) + m.group(4)
+
+    return BLOCK.sub(body, text)
 
 
 def same(generated: str, written: str) -> bool:

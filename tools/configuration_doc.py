@@ -32,7 +32,7 @@ HEADER = """\
 Every value gisthoming's algorithms use is an option of one `Config` object
 (`gisthoming.config`). The defaults are the thesis's Table 4.1 except where gisthoming improves
 on it; the **thesis** column is `Config().thesis()`, the thesis's method, and is in bold where
-it differs from the default (`--thesis` on `gisthoming demo` and `gisthoming simulate` repeats
+it differs from the default (`--thesis` on `gisthoming repeat`, `demo` and `simulate` repeats
 with it). What each improvement does, and what it was measured to change, is in
 [method.md](method.md) and [results.md](results.md).
 
@@ -40,14 +40,18 @@ Set options
 
 * from the command line, with a JSON file of sections: `--config FILE.json` on `teach`,
   `simulate`, `evaluate` and `ros2`, e.g. `{"teach": {"threshold_rad": 0.2}, "gist": {"grid":
-  [6, 4]}}`; a few have their own flags (`gisthoming teach --threshold`, `repeat --gain`, ...);
+  [6, 4]}}`, and on `repeat` for the sections a route leaves open; a few have their own flags
+  (`gisthoming teach --threshold`, `repeat --gain`, ...);
 * from Python: `Config().replace(**{"teach.threshold_rad": 0.2})`, `Config.from_dict({...})`;
 * on the ROS 2 node: one parameter per option, named `section.key` (`-p control.gain:=0.8`,
   `-p gist.grid:=[6,4]`).
 
 Values are checked when the configuration is built; a bad one is refused with a message naming
-the option. A route file stores the whole configuration it was taught with: `image`, `gist`
-and `teach` are fixed by the route, the other sections may be changed when it is repeated.
+the option. A route file stores the whole configuration it was taught with, and
+
+* fixes {route} (teach again to change them);
+* leaves {repeat} to be changed when it is repeated.
+
 Option names of earlier versions are mapped to their replacements when an older route file is
 loaded (see [CHANGELOG.md](../CHANGELOG.md)).
 """
@@ -61,6 +65,12 @@ def _plain(text: str) -> str:
     """Docstring markup (``code``, :role:`target`) as Markdown."""
     text = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", text)
     return re.sub(r"``(.+?)``", r"`\1`", text)
+
+
+def _names(sections: tuple[str, ...]) -> str:
+    """``"`a`, `b` and `c`"``."""
+    quoted = [f"`{name}`" for name in sections]
+    return quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " and " + quoted[-1]
 
 
 def _value(value: Any) -> str:
@@ -95,8 +105,11 @@ def render() -> str:
     missing = missing_docs()
     if missing:
         raise MissingDocError("options without metadata['doc']: " + ", ".join(missing))
+    from gisthoming.config import REPEAT_SECTIONS, ROUTE_SECTIONS
+
     thesis = Config().thesis()
-    parts = [HEADER]
+    header = HEADER.replace("{route}", _names(ROUTE_SECTIONS))
+    parts = [header.replace("{repeat}", _names(REPEAT_SECTIONS))]
     for name, section in sections():
         summary = _plain((type(section).__doc__ or "").strip().split("\n")[0])
         summary = summary.split("; ")[0].rstrip(".")

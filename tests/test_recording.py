@@ -122,7 +122,8 @@ def test_discard_leaves_nothing_before_or_after_close(tmp_path: Path, steps: lis
                                                       segments: tuple[int, ...]) -> None:
     rec = DashboardRecorder(segments, tmp_path / "a.mp4")
     _feed(rec, steps[:3])
-    assert [p.name for p in tmp_path.iterdir()] == [".a.mp4.tmp.mp4"]
+    [tmp] = [p.name for p in tmp_path.iterdir()]  # a name of its own, the suffix kept last
+    assert re.fullmatch(r"\.a\.mp4\.[0-9a-f]{12}\.tmp\.mp4", tmp), tmp
     rec.discard()
     rec.discard()
     assert list(tmp_path.iterdir()) == []

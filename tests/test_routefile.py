@@ -1,10 +1,15 @@
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
+import os
+import re
+import stat
+import time
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +17,16 @@ import numpy as np
 import pytest
 
 import gisthoming.routefile as rf
+from crafted import (
+    bomb,
+    canonical_sha,
+    deflated,
+    measured_call,
+    members_of,
+    npy,
+    raw_zip,
+    reseal,
+)
 from gisthoming.config import Config
 from gisthoming.errors import RouteFileError
 from gisthoming.route import PathModel, Route, TaughtMotion
@@ -37,13 +52,15 @@ def make_route(
     rng = np.random.default_rng(seed)
     d, k = config.gist.size, config.teach.n_components
     dh = config.teach.heading_size(config.gist)
+    n = 40  # taught frames: each path's segments cover them all, one after the other
     paths = []
     for offset, s in zip(config.teach.path_offsets, segments, strict=True):
         components = np.stack([np.linalg.qr(rng.normal(size=(d, k)))[0].T for _ in range(s)])
         components[-1, -1] = 0.0  # a segment with too few frames for k components
         eigenvalues = rng.uniform(0.01, 1.0, size=(s, k))
         eigenvalues[-1, -1] = 0.0
-        counts = rng.integers(1, 12, size=s).astype(np.int64)
+        starts = np.concatenate([[0], np.sort(rng.choice(np.arange(1, n), s - 1, replace=False))])
+        counts = np.diff(np.append(starts, n))
         paths.append(
             PathModel(
                 offset_px=offset,
@@ -51,13 +68,12 @@ def make_route(
                 means=unit_rows(rng, (s, d)),
                 components=components.astype(np.float32),
                 eigenvalues=eigenvalues.astype(np.float32),
-                frame_counts=counts,
-                start_frames=np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64),
+                frame_counts=counts.astype(np.int64),
+                start_frames=starts.astype(np.int64),
                 contrast=rng.uniform(0.1, 0.5, size=s).astype(np.float32),
                 heading_keyframes=unit_rows(rng, (s, dh)) if dh else None,
             )
         )
-    n = 40
     speed = np.full(n, 0.3)
     speed[::7] = np.nan
     motion = TaughtMotion(
@@ -74,13 +90,6 @@ def make_route(
         motion=motion,
         metadata=metadata,
     )
-
-
-def canonical_sha(header: dict[str, Any]) -> str:
-    body = {k: v for k, v in header.items() if k != "header_sha256"}
-    return hashlib.sha256(
-        json.dumps(body, sort_keys=True, separators=(",", ":")).encode()
-    ).hexdigest()
 
 
 def rewrite(src: Path, dst: Path, change: Callable[[str, bytes], bytes | None]) -> None:
@@ -105,12 +114,6 @@ def edit_header(
         return json.dumps(header).encode()
 
     rewrite(src, dst, change)
-
-
-def npy(a: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.lib.format.write_array(buf, a, allow_pickle=False)
-    return buf.getvalue()
 
 
 @pytest.fixture
@@ -507,7 +510,7 @@ def test_read_header_does_not_read_arrays(saved: tuple[Route, Path]) -> None:
     assert header["format"] == rf.FORMAT_NAME and header["format_version"] == rf.FORMAT_VERSION
     assert header["storage"] == "float32" and header["n_frames"] == 40
     assert Config.from_dict(header["config"]) == Config().replace(**{"teach.storage": "float32"})
-    assert_load_fails(bad, "truncated or corrupt")
+    assert_load_fails(bad, "corrupt: array path0/keyframes has no valid .npy header")
 
 
 # -- atomic save ------------------------------------------------------------------------------
@@ -564,3 +567,354 @@ def test_save_into_missing_directory(tmp_path: Path) -> None:
     with pytest.raises(RouteFileError, match="cannot write route file"):
         rf.save_route(make_route("float32"), tmp_path / "missing" / "r.route")
     assert list(tmp_path.iterdir()) == []
+
+
+# -- crafted files: limits on what a file declares ---------------------------------------------
+
+
+def load_measured(path: Path) -> dict[str, Any]:
+    """Load ``path`` in a fresh interpreter: the error, the seconds and its peak RSS (MB)."""
+    return measured_call("gisthoming.routefile.load_route", path)
+
+
+def assert_refused_cheaply(path: Path, match: str) -> dict[str, Any]:
+    """Refused with a RouteFileError naming ``match``, under 500 MB and 2 s."""
+    result = load_measured(path)
+    assert result["error"] == "RouteFileError", result
+    assert re.search(match, result["message"]) and "\n" not in result["message"], result
+    assert result["peak_mb"] < 500 and result["seconds"] < 2, result
+    return result
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda h: h.update(n_frames=10**9), r"n_frames 1000000000 is not in 1\.\.1000000"),
+        (lambda h: h.update(n_frames=0), r"n_frames 0 is not in"),
+        (lambda h: h.update(n_frames=41), r"motion/timestamps .* \(41 frames\)"),
+        (lambda h: h.update(n_frames=2), r"paths\[0\]\.n_segments 5 is not in 1\.\.2"),
+        (lambda h: h["paths"][0].update(n_segments=10**6), r"paths\[0\]\.n_segments 1000000"),
+        (lambda h: h["paths"][2].update(offset_px=10**30), r"paths\[2\]\.offset_px"),
+        (lambda h: h.update(input_size=[640, 10**9]), "input_size"),
+        (lambda h: h.update(input_size=[640.0, 480]), "input_size"),
+        (lambda h: h["config"]["image"].update(height=20_000), r"image\.height must be .*4096"),
+        (lambda h: h["config"]["image"].update(width=float("inf")), "image.width must be an int"),
+        (lambda h: h["config"]["image"].update(width=10**400), "image.width must be an integer"),
+        (lambda h: h["config"]["control"].update(gain=10**400), "control.gain must be a finite"),
+        (lambda h: h["config"]["gist"].update(boundary=10**6), r"gist\.boundary must be in"),
+        (lambda h: h["config"]["gist"].update(orientations=[8] * 100), "gist.orientations"),
+        (lambda h: h["config"]["teach"].update(path_offsets=[0, 0, 75]), "must not repeat"),
+        (lambda h: h["config"]["teach"].update(n_components=10**6), "teach.n_components"),
+        (lambda h: h["arrays"]["path0/keyframes"].update(shape=[10**12, 480]),
+         r"array path0/keyframes .* expected float32, shape \[5, 480\]"),
+        (lambda h: h["arrays"]["motion/turn_rate"].update(shape=[10**12]),
+         r"motion/turn_rate .* \(40 frames\)"),
+    ],
+)
+def test_declared_sizes_are_bounded_and_cross_checked(
+    saved: tuple[Route, Path], edit: Callable[[dict[str, Any]], None], match: str
+) -> None:
+    """A crafted header with a recomputed checksum: refused, naming the field, before any
+    array is read."""
+    _, path = saved
+    bad = path.with_name("bad.route")
+    edit_header(path, bad, edit)
+    err = assert_load_fails(bad)
+    assert re.search(match, str(err)), str(err)
+    with pytest.raises(RouteFileError):
+        rf.read_header(bad) if "array" not in match and "motion" not in match else (
+            rf.load_route(bad))
+
+
+def test_n_frames_of_a_billion_is_refused_in_bounded_memory(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+    edit_header(path, bad, lambda h: h.update(n_frames=10**9))
+    assert_refused_cheaply(bad, "n_frames 1000000000")
+
+
+def test_huge_working_image_is_refused_in_bounded_memory(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+    edit_header(path, bad, lambda h: h["config"]["image"].update(height=20_000))
+    assert_refused_cheaply(bad, r"image\.height")
+
+
+def test_header_of_a_gigabyte_is_refused_without_reading_it(saved: tuple[Route, Path]) -> None:
+    """1 GiB of whitespace after a valid header (JSON allows it): about 1 MB on disk."""
+    _, path = saved
+    members = members_of(path)
+    header = bomb(members[rf.HEADER_MEMBER], ord(" "), 1024)
+    bad = path.with_name("bad.route")
+    bad.write_bytes(raw_zip([(rf.HEADER_MEMBER, *header),
+                             *((n, *deflated(d)) for n, d in members.items()
+                               if n != rf.HEADER_MEMBER)]))
+    assert bad.stat().st_size < 2 * 2**20
+    result = assert_refused_cheaply(bad, r"corrupt header: larger than 4194304 bytes")
+    assert result["peak_mb"] < 200
+
+
+@pytest.mark.parametrize("declared", ["true", "small"])
+def test_zip_bomb_member_is_refused_without_decompressing_it(
+    saved: tuple[Route, Path], declared: str
+) -> None:
+    """A member that decompresses to 1 GiB (about 1 MB on disk), its size declared truly or
+    as the array's: reading stops just past the array's size."""
+    _, path = saved
+    members = members_of(path)
+    name = "motion/timestamps.npy"
+    data, crc, size = bomb(members[name][:128], 0, 1024)
+    if declared == "small":
+        size = len(members[name])
+    bad = path.with_name("bad.route")
+    bad.write_bytes(raw_zip([(n, data, crc, size) if n == name else (n, *deflated(d))
+                             for n, d in members.items()]))
+    assert bad.stat().st_size < 2 * 2**20
+    match = ("member motion/timestamps.npy is larger than its array" if declared == "true"
+             else "truncated or corrupt|checksum mismatch in motion/timestamps")
+    result = assert_refused_cheaply(bad, match)
+    assert result["peak_mb"] < 200
+
+
+def test_arrays_that_decompress_far_beyond_the_file_are_refused(tmp_path: Path) -> None:
+    """A consistent route whose arrays (zeros, 21 MB a path) compress 1000 to 1: refused by
+    the ratio of its declared arrays to the file's size, before reading them."""
+    route = make_route("float32", segments=(1, 1, 1))
+    path = tmp_path / "r.route"
+    rf.save_route(route, path)
+    members = members_of(path)
+    header = json.loads(members[rf.HEADER_MEMBER])
+    s = 1500  # segments of zero descriptors per path
+    out = []
+    for p in range(3):
+        header["paths"][p]["n_segments"] = s
+    header["n_frames"] = s
+    arrays: dict[str, np.ndarray] = {}
+    for name, entry in header["arrays"].items():
+        shape = [s if v in (1, 40) else v for v in entry["shape"]]
+        if name.endswith("start_frames"):
+            a = np.arange(s, dtype=np.int32)
+        elif name.endswith("frame_counts"):
+            a = np.ones(s, np.int32)
+        else:
+            a = np.zeros(shape, np.dtype(entry["dtype"]))
+        arrays[name] = a
+        entry.update(shape=list(a.shape), sha256=hashlib.sha256(a.tobytes()).hexdigest())
+    out.append((rf.HEADER_MEMBER, *deflated(reseal(header))))
+    out += [(name + ".npy", *deflated(npy(a), level=1)) for name, a in arrays.items()]
+    bad = tmp_path / "zeros.route"
+    bad.write_bytes(raw_zip(out))
+    result = assert_refused_cheaply(bad, r"declares \d+ bytes of arrays in a file of \d+ bytes")
+    assert result["peak_mb"] < 200
+
+
+def test_npy_member_declaring_a_huge_shape(saved: tuple[Route, Path]) -> None:
+    """A .npy header of shape (10**12,): refused by its header, nothing allocated."""
+    _, path = saved
+    members = members_of(path)
+    huge = npy(np.zeros(3, np.float32)).replace(b"(3,)", b"(1000000000000,)", 1)
+    bad = path.with_name("bad.route")
+    bad.write_bytes(raw_zip([(n, *deflated(huge if n == "path0/contrast.npy" else d))
+                             for n, d in members.items()]))
+    assert_refused_cheaply(bad, r"corrupt: array path0/contrast \(<f4, shape \[1000000000000\]\) "
+                                r"does not match the header \(<f4, shape \[5\]\)")
+
+
+@pytest.mark.parametrize(
+    ("header_text", "match"),
+    [
+        (b"[" * 200_000 + b"]" * 200_000, "nested too deeply"),
+        (b'{"n": 1' + b"0" * 5000 + b"}", "corrupt header"),
+        (b"\xff\xfe{}", "corrupt header"),
+    ],
+)
+def test_header_that_python_cannot_parse(saved: tuple[Route, Path], header_text: bytes,
+                                         match: str) -> None:
+    _, path = saved
+    members = members_of(path)
+    members[rf.HEADER_MEMBER] = header_text
+    bad = path.with_name("bad.route")
+    bad.write_bytes(raw_zip([(n, *deflated(d)) for n, d in members.items()]))
+    assert_load_fails(bad, match)
+
+
+@pytest.mark.parametrize(
+    ("name", "change", "match"),
+    [
+        ("path1/start_frames", lambda a: np.append(a[:-1], 45),
+         r"path1/start_frames: segment 6 starts at frame 45, past the route's last frame"),
+        ("path1/start_frames", lambda a: a - 1, r"path1/start_frames must be >= 0"),
+        ("path0/frame_counts", lambda a: a + 1, r"path0/frame_counts: segment 0 .* runs past"),
+        ("path2/frame_counts", lambda a: np.append(a[:-1], 0), r"path2/frame_counts: segment 5"),
+    ],
+)
+def test_segments_must_cover_frames_of_the_route(
+    saved: tuple[Route, Path], name: str, change: Callable[[np.ndarray], np.ndarray], match: str
+) -> None:
+    """Frames of segments past n_frames (an IndexError at repeat time before) are refused."""
+    _, path = saved
+    members = members_of(path)
+    a = np.lib.format.read_array(io.BytesIO(members[name + ".npy"]))
+    a = change(a).astype(np.int32)
+    header = json.loads(members[rf.HEADER_MEMBER])
+    header["arrays"][name]["sha256"] = hashlib.sha256(a.tobytes()).hexdigest()
+    members[name + ".npy"] = npy(a)
+    members[rf.HEADER_MEMBER] = reseal(header)
+    bad = path.with_name("bad.route")
+    bad.write_bytes(raw_zip([(n, *deflated(d)) for n, d in members.items()]))
+    assert_load_fails(bad, match)
+
+
+def test_save_refuses_what_load_would_refuse(tmp_path: Path) -> None:
+    route = make_route("float32")
+    bad_start = dataclasses.replace(route.paths[1], start_frames=np.append(
+        route.paths[1].start_frames[:-1], 45))
+    cases = [
+        (dataclasses.replace(route, n_frames=10**9), "n_frames 1000000000"),
+        (dataclasses.replace(route, n_frames=39), "motion/timestamps has 40 entries"),
+        (dataclasses.replace(route, paths=(route.paths[0], bad_start, route.paths[2])),
+         "path1/start_frames: segment 6 starts at frame 45"),
+        (dataclasses.replace(route, input_size=(0, 480)), "input_size"),
+        (dataclasses.replace(route, metadata={"blob": "x" * (5 * 2**20)}), "header takes"),
+    ]
+    for bad, match in cases:
+        with pytest.raises(RouteFileError, match=match):
+            rf.save_route(bad, tmp_path / "r.route")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("method", [zipfile.ZIP_BZIP2, zipfile.ZIP_LZMA])
+def test_members_compressed_otherwise_than_deflate_are_refused(
+    saved: tuple[Route, Path], method: int
+) -> None:
+    _, path = saved
+    bad = path.with_name("bad.route")
+    with zipfile.ZipFile(path) as zin, zipfile.ZipFile(bad, "w", method) as zout:
+        for name in zin.namelist():
+            zout.writestr(name, zin.read(name))
+    assert_load_fails(bad, "uses compression method")
+
+
+def test_a_stored_archive_still_loads(saved: tuple[Route, Path]) -> None:
+    """A ZIP tool may store the members uncompressed: the file is the same route."""
+    route, path = saved
+    stored = path.with_name("stored.route")
+    with zipfile.ZipFile(path) as zin, zipfile.ZipFile(stored, "w", zipfile.ZIP_STORED) as zout:
+        for name in zin.namelist():
+            zout.writestr(name, zin.read(name))
+    assert_paths_close(route, rf.load_route(stored), atol=0.0)
+
+
+def test_a_route_of_the_largest_size_loads(tmp_path: Path) -> None:
+    """The limits leave room: a route of a million frames loads (in bounded memory)."""
+    route = make_route("float16", segments=(30, 35, 39))
+    n = rf.MAX_FRAMES
+    paths = []
+    for p in route.paths:
+        starts = np.linspace(0, n, p.n_segments, endpoint=False).astype(np.int64)
+        paths.append(dataclasses.replace(p, start_frames=starts,
+                                         frame_counts=np.diff(np.append(starts, n))))
+    rng = np.random.default_rng(1)
+    motion = TaughtMotion(np.arange(n) / 15.0, np.full(n, np.nan), rng.normal(size=n))
+    big = dataclasses.replace(route, paths=tuple(paths), n_frames=n, motion=motion)
+    path = tmp_path / "big.route"
+    rf.save_route(big, path)
+    result = load_measured(path)
+    assert result["error"] is None and result["peak_mb"] < 500, result
+    assert rf.load_route(path).n_frames == n
+
+
+# -- output files: temporary names, modes, stale files, folders --------------------------------
+
+
+def test_save_removes_stale_temporary_files_of_killed_saves(tmp_path: Path) -> None:
+    path = tmp_path / "r.route"
+    old = time.time() - 3600
+    stale = [tmp_path / ".r.route.abcd1234.tmp", tmp_path / ".r.route.0123456789ab.tmp"]
+    kept = [tmp_path / ".r.route.notes", tmp_path / ".other.route.abcd1234.tmp",
+            tmp_path / ".r.route.abc.tmp"]
+    for p in stale + kept:
+        p.write_bytes(b"PK partial")
+        os.utime(p, (old, old))
+    recent = tmp_path / ".r.route.ffffffffffff.tmp"  # another save, still writing
+    recent.write_bytes(b"PK")
+    future = time.time() + 60
+    os.utime(recent, (future, future))
+    rf.save_route(make_route("float16"), path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [p.name for p in kept] + [recent.name, "r.route"])
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_new_route_file_has_the_mode_of_a_new_file(tmp_path: Path, umask: int) -> None:
+    previous = os.umask(umask)
+    try:
+        rf.save_route(make_route("q8"), tmp_path / "r.route")
+        (tmp_path / "plain").write_text("x")
+    finally:
+        os.umask(previous)
+    mode = stat.S_IMODE((tmp_path / "r.route").stat().st_mode)
+    assert mode == 0o666 & ~umask == stat.S_IMODE((tmp_path / "plain").stat().st_mode)
+
+
+def test_replaced_route_file_keeps_its_mode(saved: tuple[Route, Path]) -> None:
+    _, path = saved
+    path.chmod(0o640)
+    rf.save_route(make_route("q8"), path)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o640
+
+
+def test_save_syncs_the_file_and_its_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                            ) -> None:
+    synced: list[bool] = []
+    real = os.fsync
+
+    def fsync(fd: int) -> None:
+        synced.append(stat.S_ISDIR(os.fstat(fd).st_mode))
+        real(fd)
+
+    monkeypatch.setattr(rf.os, "fsync", fsync)
+    rf.save_route(make_route("float16"), tmp_path / "r.route")
+    assert synced == [False, True]  # the file, then (after the rename) the folder
+
+
+def test_save_does_not_follow_a_link_planted_for_its_temporary_file(tmp_path: Path) -> None:
+    """Temporary names are random and created exclusively: links planted at guessable names
+    (the old fixed names among them) are neither followed nor written."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    for name in (".r.route.tmp", ".r.route.aaaaaaaa.tmp"):
+        (tmp_path / name).symlink_to(victim)
+    rf.save_route(make_route("float16"), tmp_path / "r.route")
+    assert victim.read_text() == "precious"
+    assert rf.load_route(tmp_path / "r.route").segments == SEGMENTS
+
+
+@pytest.fixture
+def unwritable_folder(tmp_path: Path) -> Iterator[Path]:
+    """A folder this process cannot create files in (as root: /sys, where nobody can)."""
+    if os.geteuid() != 0:
+        folder = tmp_path / "ro"
+        folder.mkdir()
+        folder.chmod(0o555)
+        yield folder
+        folder.chmod(0o755)
+        return
+    probe = Path("/sys") / ".gisthoming-probe"
+    try:
+        os.close(os.open(probe, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except OSError:
+        yield Path("/sys")
+        return
+    probe.unlink()
+    pytest.skip("no folder here refuses files to root")
+
+
+def test_unwritable_folder_error_names_the_target_and_folder(unwritable_folder: Path) -> None:
+    target = unwritable_folder / "r.route"
+    with pytest.raises(RouteFileError) as info:
+        rf.save_route(make_route("float16"), target)
+    message = str(info.value)
+    assert message == (f"cannot write route file {target}: cannot create a file in folder "
+                       f"{unwritable_folder} (Permission denied)")
+    assert ".tmp" not in message

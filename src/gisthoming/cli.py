@@ -9,6 +9,7 @@ numerical code: each command imports what it needs when it runs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -23,6 +24,8 @@ from gisthoming.commandline import (
     ArgumentParser,
     check_writable,
     config_from_args,
+    interrupted,
+    printable,
     progress_bar,
     run_command,
 )
@@ -55,6 +58,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.is_dir():
         raise GisthomingError(f"output {out} is a folder; give a file name such as route.route")
+    check_writable(out)  # fail now, not after the teach run
     teacher = Teacher(cfg)
     with (
         open_source(args.source) as source,
@@ -74,10 +78,11 @@ def cmd_teach(args: argparse.Namespace) -> int:
     report = route_size_report(route, n_bytes)
     skipped = route.metadata.get("blank_frames_skipped", 0)
     print(
-        f"taught {route.n_frames} frames from {description}"
+        f"taught {route.n_frames} frames from {printable(description)}"
         + (f" ({skipped} blank frames skipped)" if skipped else "")
         + f"\nsegments per path: {', '.join(map(str, route.segments))}"
-        f"\nwrote {out}: {n_bytes} bytes, {report['bytes_per_segment'] / 1024:.2f} KB per segment"
+        f"\nwrote {printable(str(out))}: {n_bytes} bytes, "
+        f"{report['bytes_per_segment'] / 1024:.2f} KB per segment"
         f" ({route.n_paths} paths, {report['storage']})"
     )
     return 0
@@ -88,25 +93,42 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
 @contextmanager
 def _jsonl(target: str | None) -> Iterator[IO[str] | None]:
-    """The per-frame log: stdout for '-', else a file that appears only when the run succeeds."""
+    """The per-frame log: stdout for '-', else a file that appears only when the run succeeds.
+
+    The file is written as every output file is (:mod:`gisthoming.jsonio`): into a temporary
+    file of its own beside the target, created exclusively, renamed into place at the end.
+    """
     if target is None:
         yield None
         return
     if target == "-":
         yield sys.stdout
         return
+    import time
+
+    from gisthoming.jsonio import create_temp, place_temp, remove_stale_temps, write_error
+
     path = Path(target)
-    tmp = path.with_name(f".{path.name}.tmp")
+    start = time.time()
     try:
-        handle = tmp.open("w", encoding="utf-8")
+        fd, tmp = create_temp(path)
     except OSError as exc:
-        raise GisthomingError(f"cannot write {path}: {exc.strerror}") from exc
+        raise GisthomingError(write_error(path, exc)) from exc
+    handle = os.fdopen(fd, "w", encoding="utf-8")
     try:
-        with handle:
-            yield handle
-        tmp.replace(path)
+        yield handle
+        try:
+            handle.flush()
+            os.fsync(handle.fileno())
+            handle.close()
+            place_temp(tmp, path)
+        except OSError as exc:
+            raise GisthomingError(write_error(path, exc)) from exc
     finally:
+        with contextlib.suppress(OSError):
+            handle.close()
         tmp.unlink(missing_ok=True)
+    remove_stale_temps(path, start)
 
 
 def _recorded_distance(previous: Frame | None, frame: Frame) -> float:
@@ -296,9 +318,10 @@ def cmd_info(args: argparse.Namespace) -> int:
     g, t = cfg.gist, cfg.teach
     offsets = ", ".join(map(str, t.path_offsets))
     kb = report["bytes_per_segment"] / 1024
+    source = printable(str(route.metadata.get("source", "?")))
     print(
-        f"route {args.route}\n"
-        f"  taught from     {route.metadata.get('source', '?')} ({route.n_frames} frames, "
+        f"route {printable(str(args.route))}\n"
+        f"  taught from     {source} ({route.n_frames} frames, "
         f"{route.input_size[0]}x{route.input_size[1]})\n"
         f"  paths           {route.n_paths} (window centres at {offsets} px)\n"
         f"  segments        {', '.join(map(str, route.segments))} "
@@ -566,15 +589,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; return the exit status (2 after a user error)."""
-    parser = build_parser()
-    raw = list(sys.argv[1:] if argv is None else argv)
-    # "--paths -75,0,75": a value starting with '-' would be taken for an option.
-    for k in range(len(raw) - 1):
-        if raw[k] == "--paths" and raw[k + 1].startswith("-"):
-            raw[k : k + 2] = [f"--paths={raw[k + 1]}", ""]
-    args = parser.parse_args([a for a in raw if a != ""])
-    return run_command(args.func, args, "gisthoming")
+    """Run the command line; return the exit status (2 after a user error, 130 after Ctrl-C).
+
+    Ctrl-C at any time, while the parser is built (it imports the commands' modules) as while a
+    command runs, prints ``gisthoming: interrupted`` and no traceback.
+    """
+    try:
+        parser = build_parser()
+        raw = list(sys.argv[1:] if argv is None else argv)
+        # "--paths -75,0,75": a value starting with '-' would be taken for an option.
+        for k in range(len(raw) - 1):
+            if raw[k] == "--paths" and raw[k + 1].startswith("-"):
+                raw[k : k + 2] = [f"--paths={raw[k + 1]}", ""]
+        args = parser.parse_args([a for a in raw if a != ""])
+        return run_command(args.func, args, "gisthoming")
+    except KeyboardInterrupt:
+        return interrupted("gisthoming")
 
 
 if __name__ == "__main__":

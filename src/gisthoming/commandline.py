@@ -14,7 +14,9 @@ one line ``PROG: error: ...`` on stderr and the command exits with :data:`EXIT_U
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -32,6 +34,8 @@ __all__ = [
     "ProgressFactory",
     "check_writable",
     "config_from_args",
+    "interrupted",
+    "printable",
     "progress_bar",
     "progress_factory",
     "read_config_file",
@@ -94,10 +98,28 @@ def run_command(
         print(f"{program}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        print(f"{program}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return interrupted(program)
     except BrokenPipeError:
         return 0
+
+
+def interrupted(program: str) -> int:
+    """Say ``PROG: interrupted`` on stderr (after Ctrl-C); return :data:`EXIT_INTERRUPTED`."""
+    with contextlib.suppress(OSError, KeyboardInterrupt):  # stderr closed, a second Ctrl-C
+        print(f"{program}: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def printable(text: str) -> str:
+    r"""``text`` with each character that is not printable escaped as Python writes it.
+
+    Names that come from files and devices (a route's ``metadata.source``, a folder's name)
+    may hold terminal escape sequences, line breaks or bidirectional overrides; printed through
+    this they show as ``\x1b``, ``\n``, ``\u202e`` instead of acting on the terminal.
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def read_config_file(path: Path) -> dict[str, Any]:
@@ -166,12 +188,14 @@ def check_writable(path: Path) -> None:
     Raises
     ------
     GisthomingError
-        If ``path`` is a folder, or its folder does not exist.
+        If ``path`` is a folder, or its folder does not exist or is not writable.
     """
     if path.is_dir():
         raise GisthomingError(f"output {path} is a folder; give a file name")
     if not path.parent.resolve().is_dir():
         raise GisthomingError(f"cannot write {path}: folder {path.parent} does not exist")
+    if not os.access(path.parent, os.W_OK | os.X_OK):
+        raise GisthomingError(f"cannot write {path}: folder {path.parent} is not writable")
 
 
 def progress_bar(total: int | None, desc: str, quiet: bool = False) -> Any:

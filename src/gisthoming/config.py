@@ -39,6 +39,20 @@ GistMode = Literal["fast", "exact"]
 
 _T = TypeVar("_T")
 
+#: Largest working-image width or height (px).
+MAX_IMAGE_SIDE = 4096
+#: Most pixels of the working image (width x height).
+MAX_WORKING_PIXELS = 2**20
+#: Most filter pixels a gist may compute per frame: n_filters x the padded working image
+#: (width + 2 boundary) x (height + 2 boundary); 2.7 million with the defaults.
+MAX_FILTER_PIXELS = 2**24
+#: Longest gist descriptor (n_filters x grid cells; 480 with the defaults).
+MAX_DESCRIPTOR = 2**14
+#: Longest heading template (n_filters x heading_columns x grid rows; 1600 with the defaults).
+MAX_HEADING_TEMPLATE = 2**16
+#: Most paths (teach.path_offsets).
+MAX_PATHS = 16
+
 
 def option(default: _T, doc: str) -> _T:
     """A configuration field with its default and its one line of meaning."""
@@ -56,16 +70,22 @@ class ImageConfig:
     default), the middle ``width`` columns are kept.
     """
 
-    width: int = option(600, "working image width in pixels")
+    width: int = option(600, "working image width in pixels (16 to 4096; width x height at "
+                             "most 1048576)")
     height: int = option(200, "working image height in pixels: the band cut from the scaled "
-                              "frame")
+                              "frame (16 to 4096)")
     crop_center: float = option(0.5, "where the band is cut: 0 = top, 0.5 = middle, "
                                      "1 = bottom of the frame")
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
-        _positive("image.width", self.width, minimum=16)
-        _positive("image.height", self.height, minimum=16)
+        _positive("image.width", self.width, minimum=16, maximum=MAX_IMAGE_SIDE)
+        _positive("image.height", self.height, minimum=16, maximum=MAX_IMAGE_SIDE)
+        if self.width * self.height > MAX_WORKING_PIXELS:
+            raise ConfigError(
+                f"image.width x image.height must be at most {MAX_WORKING_PIXELS} pixels, got "
+                f"{self.width}x{self.height}"
+            )
         if not 0.0 <= self.crop_center <= 1.0:
             raise ConfigError(f"image.crop_center must be in [0, 1], got {self.crop_center}")
 
@@ -84,11 +104,11 @@ class GistConfig:
 
     orientations: tuple[int, ...] = option(
         (8, 8, 4), "orientations per scale, highest frequency first (LMgist's "
-                   "orientationsPerScale)")
-    grid: tuple[int, int] = option((6, 4), "averaging cells (columns, rows)")
+                   "orientationsPerScale; 1 to 8 scales of 1 to 32)")
+    grid: tuple[int, int] = option((6, 4), "averaging cells (columns, rows), 1 to 64 each")
     prefilter_fc: float = option(4.0, "LMgist's prefilter cut-off fc_prefilt, cycles per "
                                       "working-image width")
-    boundary: int = option(8, "symmetric padding in pixels before filtering")
+    boundary: int = option(8, "symmetric padding in pixels before filtering (0 to 128)")
     mode: GistMode = option("fast", "fast (folded spectra, sampled responses) or exact "
                                     "(full-resolution responses, as LMgist)")
     stride: tuple[int, int] = option((4, 4), "fast mode: sampling step of the responses "
@@ -113,14 +133,19 @@ class GistConfig:
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
-        if not self.orientations or any(int(o) < 1 for o in self.orientations):
-            raise ConfigError(f"gist.orientations must be positive, got {self.orientations}")
-        if len(self.grid) != 2 or min(self.grid) < 1:
-            raise ConfigError(f"gist.grid must be (columns, rows) >= 1, got {self.grid}")
+        if not 1 <= len(self.orientations) <= 8 or any(
+            not 1 <= int(o) <= 32 for o in self.orientations
+        ):
+            raise ConfigError(
+                f"gist.orientations must be 1 to 8 scales of 1 to 32 orientations, got "
+                f"{self.orientations}"
+            )
+        if len(self.grid) != 2 or not all(1 <= int(v) <= 64 for v in self.grid):
+            raise ConfigError(f"gist.grid must be (columns, rows) in 1..64, got {self.grid}")
         if not (math.isfinite(self.prefilter_fc) and self.prefilter_fc > 0):
             raise ConfigError(f"gist.prefilter_fc must be finite and > 0, got {self.prefilter_fc}")
-        if self.boundary < 0:
-            raise ConfigError(f"gist.boundary must be >= 0, got {self.boundary}")
+        if not 0 <= self.boundary <= 128:
+            raise ConfigError(f"gist.boundary must be in 0..128, got {self.boundary}")
         _choice("gist.mode", self.mode, ("fast", "exact"))
         if len(self.stride) != 2 or not all(1 <= int(v) <= 16 for v in self.stride):
             raise ConfigError(f"gist.stride must be (rows, columns) in 1..16, got {self.stride}")
@@ -176,6 +201,17 @@ class TeachConfig:
             )
         if not self.path_offsets:
             raise ConfigError("teach.path_offsets must name at least one path")
+        if len(self.path_offsets) > MAX_PATHS:
+            raise ConfigError(
+                f"teach.path_offsets may name at most {MAX_PATHS} paths, got "
+                f"{len(self.path_offsets)}"
+            )
+        repeated = sorted({o for o in self.path_offsets if self.path_offsets.count(o) > 1})
+        if repeated:
+            raise ConfigError(
+                f"teach.path_offsets must not repeat an offset (each path is one window), "
+                f"got {', '.join(map(str, repeated))} more than once in {self.path_offsets}"
+            )
         for off in self.path_offsets:
             left = (image.width - w) // 2 + off
             if left < 0 or left + w > image.width:
@@ -185,8 +221,8 @@ class TeachConfig:
                 )
         if not 0.0 < self.threshold_rad < math.pi / 2:
             raise ConfigError(f"teach.threshold_rad must be in (0, pi/2), got {self.threshold_rad}")
-        if self.n_components < 0:
-            raise ConfigError(f"teach.n_components must be >= 0, got {self.n_components}")
+        if not 0 <= self.n_components <= 32:
+            raise ConfigError(f"teach.n_components must be in 0..32, got {self.n_components}")
         if self.storage not in ("float32", "float16", "q8"):
             raise ConfigError(
                 f"teach.storage must be float32, float16 or q8, got {self.storage!r}"
@@ -243,11 +279,13 @@ class RepeatConfig:
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
-        if self.window_behind < 0 or self.window_ahead < 0:
-            raise ConfigError("repeat.window_behind and repeat.window_ahead must be >= 0")
+        if not (0 <= self.window_behind <= 1000 and 0 <= self.window_ahead <= 1000):
+            raise ConfigError("repeat.window_behind and repeat.window_ahead must be in 0..1000")
         _choice("repeat.localization", self.localization, ("aligned", "algorithm2"))
-        if self.align_px < 0:
-            raise ConfigError(f"repeat.align_px must be >= 0, got {self.align_px}")
+        if not 0 <= self.align_px <= MAX_IMAGE_SIDE:
+            raise ConfigError(
+                f"repeat.align_px must be in 0..{MAX_IMAGE_SIDE}, got {self.align_px}"
+            )
         _boolean("repeat.progress_belief", self.progress_belief)
         _fraction("repeat.motion_noise", self.motion_noise)
         if not (math.isfinite(self.pace_range) and 1 <= self.pace_range <= 10):
@@ -259,8 +297,10 @@ class RepeatConfig:
             )
         _choice("repeat.heading_similarity", self.heading_similarity, ("normalized", "cosine"))
         _choice("repeat.fusion", self.fusion, ("combined", "weighted_mean"))
-        if self.finish_segments < 0:
-            raise ConfigError(f"repeat.finish_segments must be >= 0, got {self.finish_segments}")
+        if not 0 <= self.finish_segments <= 100_000:
+            raise ConfigError(
+                f"repeat.finish_segments must be in 0..100000, got {self.finish_segments}"
+            )
 
     @property
     def algorithm2(self) -> bool:
@@ -316,10 +356,18 @@ class SafetyConfig:
                                         "stops")
     frame_timeout_s: float = option(0.5, "seconds without a fresh frame before the robot "
                                          "stops; older frames are dropped")
+    min_frame_fraction: float = option(0.25, "a frame narrower or lower than this share "
+                                             "(0..1) of the taught frame size is unusable "
+                                             "and stops the robot")
+    min_structure: float = option(0.04, "a frame with less fine structure than this (0..1, "
+                                        "gisthoming.loop.structure) is unusable and stops the "
+                                        "robot")
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
         _fraction("safety.min_confidence", self.min_confidence)
+        _fraction("safety.min_frame_fraction", self.min_frame_fraction)
+        _fraction("safety.min_structure", self.min_structure)
         if not (math.isfinite(self.frame_timeout_s) and self.frame_timeout_s > 0):
             raise ConfigError(
                 f"safety.frame_timeout_s must be > 0 seconds, got {self.frame_timeout_s}"
@@ -359,6 +407,7 @@ class Config:
         self.image.validate()
         self.gist.validate()
         self.teach.validate(self.image)
+        _check_sizes(self)
         self.repeat.validate()
         self.control.validate()
         self.safety.validate()
@@ -495,16 +544,20 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
         return value
     if isinstance(default, int):
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{name} must be an integer, got {value!r}")
-        if not math.isfinite(value) or value != int(value):
+            raise ConfigError(f"{name} must be an integer, got {_show(value)}")
+        if isinstance(value, float) and (not math.isfinite(value) or value != int(value)):
             raise ConfigError(f"{name} must be an integer, got {value!r}")
         return int(value)
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{name} must be a number, got {value!r}")
-        if not math.isfinite(value):
+        try:
+            number = float(value)
+        except OverflowError:  # an integer too large for a float
+            raise ConfigError(f"{name} must be a finite number, got {_show(value)}") from None
+        if not math.isfinite(number):
             raise ConfigError(f"{name} must be finite, got {value!r}")
-        return float(value)
+        return number
     if isinstance(default, str):
         if not isinstance(value, str):
             raise ConfigError(f"{name} must be a string, got {value!r}")
@@ -512,9 +565,40 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
     return value
 
 
-def _positive(name: str, value: int, minimum: int = 1) -> None:
-    if int(value) != value or value < minimum:
-        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value}")
+def _positive(name: str, value: int, minimum: int = 1, maximum: int | None = None) -> None:
+    if int(value) != value or value < minimum or (maximum is not None and value > maximum):
+        bounds = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
+        raise ConfigError(f"{name} must be an integer {bounds}, got {_show(value)}")
+
+
+def _show(value: Any) -> str:
+    """``value`` for a message, shortened (a number of a thousand digits is not read)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
+
+
+def _check_sizes(cfg: Config) -> None:
+    """Refuse a gist that costs more per frame, or gives longer descriptors, than the limits."""
+    g, image = cfg.gist, cfg.image
+    b = int(g.boundary)
+    padded = (image.width + 2 * b) * (image.height + 2 * b)
+    if g.n_filters * padded > MAX_FILTER_PIXELS:
+        raise ConfigError(
+            f"gist: {g.n_filters} filters on a {image.width}x{image.height} working image "
+            f"(boundary {b}) compute {g.n_filters * padded} filter pixels per frame, more than "
+            f"{MAX_FILTER_PIXELS}: use a smaller image.width/height or fewer gist.orientations"
+        )
+    if g.size > MAX_DESCRIPTOR:
+        raise ConfigError(
+            f"gist: {g.n_filters} filters x {g.n_cells} cells give descriptors of {g.size} "
+            f"floats, more than {MAX_DESCRIPTOR}: use fewer gist.orientations or gist.grid cells"
+        )
+    dh = cfg.teach.heading_size(g)
+    if dh > MAX_HEADING_TEMPLATE:
+        raise ConfigError(
+            f"teach.heading_columns {cfg.teach.heading_columns} gives heading templates of {dh} "
+            f"floats, more than {MAX_HEADING_TEMPLATE}"
+        )
 
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:

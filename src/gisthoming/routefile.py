@@ -57,20 +57,48 @@ name                            shape      stored dtype
 * ``path{p}/components_q8_scale``, shape (S, k): the value is ``scale * code`` (code the int8,
   -127..127); all-zero rows have scale 0 and stay exactly zero.
 
-Writes are atomic: the file is written to a temporary file next to the destination, synced,
-and renamed over it, so an interrupted save leaves either the old file or none.
+Limits
+------
+The header's checksum protects the file against damage, not against a crafted file (anyone can
+recompute it), so a reader also bounds what a file may declare, and checks it all against
+itself before it allocates anything:
+
+* the header member decompresses to at most :data:`MAX_HEADER_BYTES`;
+* ``n_frames`` is 1 to :data:`MAX_FRAMES`; each path has 1 to :data:`MAX_SEGMENTS` segments and
+  no more than ``n_frames``; ``input_size`` is 1 to :data:`MAX_INPUT_SIDE` each way; each
+  ``offset_px`` is the configuration's ``teach.path_offsets`` entry; the configuration is within
+  its own limits (:mod:`gisthoming.config`);
+* every array's dtype, encoding and shape are those that the segments, ``n_frames`` and the
+  configuration give it (the motion arrays have ``n_frames`` entries);
+* the arrays hold at most :data:`MAX_ARRAY_BYTES` together, and at most
+  :data:`ARRAY_BYTES_PER_FILE_BYTE` times the file's size (or :data:`ARRAY_BYTES_ALLOWANCE`,
+  whichever is more), so that a small file cannot decompress into a large one;
+* each member is decompressed incrementally, never past the size its header declares; members
+  are stored or DEFLATE-compressed, and not encrypted;
+* each ``.npy`` member's own header (version 1.0 or 2.0, C order) declares that dtype and shape;
+* segment ``i`` of a path covers frames ``start_frames[i]`` to ``start_frames[i] +
+  frame_counts[i] - 1``: at least one frame, within ``0 .. n_frames - 1``, before the next
+  segment's first frame.
+
+A file outside these limits is refused with a :class:`~gisthoming.errors.RouteFileError` that
+names the field; :func:`save_route` refuses to write a route that would be.
+
+Writes are atomic: the file is written to a temporary file next to the destination
+(:mod:`gisthoming.jsonio`), synced, and renamed over it, and the folder is synced, so that an
+interrupted save leaves either the old file or none; temporary files that killed saves left
+behind are removed by the next save of the same file.
 """
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import io
 import json
+import math
 import os
 import stat
 import struct
-import tempfile
+import time
 import zipfile
 import zlib
 from datetime import UTC, datetime
@@ -84,11 +112,30 @@ from numpy.typing import NDArray
 
 from gisthoming.config import Config, upgrade_config_dict
 from gisthoming.errors import ConfigError, RouteError, RouteFileError
+from gisthoming.jsonio import create_temp, place_temp, remove_stale_temps, write_error
 from gisthoming.route import PathModel, Route, TaughtMotion
 
 FORMAT_NAME = "gisthoming-route"
 FORMAT_VERSION = 2
 HEADER_MEMBER = "gisthoming-route.json"
+
+#: Most taught frames a route may have (about 18 hours at 15 frames per second).
+MAX_FRAMES = 1_000_000
+#: Most segments of one path.
+MAX_SEGMENTS = 100_000
+#: Largest width or height of the taught input frames.
+MAX_INPUT_SIDE = 65_535
+#: Largest decompressed size of the JSON header (bytes).
+MAX_HEADER_BYTES = 4 * 2**20
+#: Largest total size of a route's arrays, as stored (bytes).
+MAX_ARRAY_BYTES = 512 * 2**20
+#: The arrays may hold at most this many bytes per byte of the file ...
+ARRAY_BYTES_PER_FILE_BYTE = 32
+#: ... or this many bytes, whichever is more (a small route's arrays of NaN motion compress
+#: far better than that).
+ARRAY_BYTES_ALLOWANCE = 32 * 2**20
+# Largest header of one .npy member (numpy's own limit of what it parses is 10000 bytes).
+_NPY_HEADER_BYTES = 10_000 + 64
 
 _VECTORS = ("keyframes", "means", "components")
 _MOTION = {"timestamps": "float64", "forward_speed": "float32", "turn_rate": "float32"}
@@ -145,7 +192,7 @@ def _layout(storage: str, n_paths: int, heading: bool) -> dict[str, tuple[str, s
 
 
 def _sha256(a: NDArray[Any]) -> str:
-    return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
+    return hashlib.sha256(np.ascontiguousarray(a).reshape(-1).view(np.uint8).data).hexdigest()
 
 
 def _canonical_sha256(header: dict[str, Any]) -> str:
@@ -208,6 +255,97 @@ def _encode(route: Route) -> dict[str, tuple[NDArray[Any], str]]:
     return stored
 
 
+
+def _shapes(
+    config: Config, n_frames: int, segments: list[int]
+) -> dict[str, tuple[tuple[int, ...], str]]:
+    """Name -> (shape, what sets it) of every array of a route of these sizes."""
+    d, k = config.gist.size, config.teach.n_components
+    dh = config.teach.heading_size(config.gist)
+    out: dict[str, tuple[tuple[int, ...], str]] = {}
+    for p, s in enumerate(segments):
+        why = f"{s} segments in path {p}"
+        per_path: dict[str, tuple[int, ...]] = {
+            "keyframes": (s, d), "means": (s, d), "components": (s, k, d),
+            "heading_keyframes": (s, dh), "keyframes_q8_params": (s, 2),
+            "means_q8_params": (s, 2), "heading_keyframes_q8_params": (s, 2),
+            "components_q8_scale": (s, k), "eigenvalues": (s, k), "frame_counts": (s,),
+            "start_frames": (s,), "contrast": (s,),
+        }  # fmt: skip
+        out |= {f"path{p}/{n}": (shape, why) for n, shape in per_path.items()}
+    return out | {f"motion/{n}": ((n_frames,), f"{n_frames} frames") for n in _MOTION}
+
+
+def _check_segments(
+    starts: NDArray[np.int64], counts: NDArray[np.int64], n_frames: int, base: str
+) -> str | None:
+    """What is wrong with the frames of a path's segments (None if nothing)."""
+    if (counts < 1).any():
+        i = int(np.argmax(counts < 1))
+        return f"{base}/frame_counts: segment {i} has {int(counts[i])} frames (at least 1)"
+    if starts[0] < 0 or (np.diff(starts) < 1).any():
+        return f"{base}/start_frames must be >= 0 and increasing"
+    if starts[-1] >= n_frames:
+        return (
+            f"{base}/start_frames: segment {len(starts) - 1} starts at frame {int(starts[-1])}, "
+            f"past the route's last frame (n_frames {n_frames})"
+        )
+    ends = np.append(starts[1:], n_frames)
+    if (starts + counts > ends).any():
+        i = int(np.argmax(starts + counts > ends))
+        past = "the route's end" if i == len(starts) - 1 else "the next segment"
+        return (
+            f"{base}/frame_counts: segment {i} ({int(counts[i])} frames from frame "
+            f"{int(starts[i])}) runs past {past} (n_frames {n_frames})"
+        )
+    return None
+
+
+def _nbytes(shape: tuple[int, ...], dtype: str) -> int:
+    return math.prod(shape) * np.dtype(dtype).itemsize
+
+
+def _array_budget(file_bytes: int) -> int:
+    """The most bytes of arrays that a route file of ``file_bytes`` bytes may hold."""
+    return min(MAX_ARRAY_BYTES, max(ARRAY_BYTES_ALLOWANCE, ARRAY_BYTES_PER_FILE_BYTE * file_bytes))
+
+
+def _check_route(route: Route) -> None:
+    """Refuse to save a route that :func:`load_route` would refuse (its sizes and frames)."""
+    n = int(route.n_frames)
+    if not 1 <= n <= MAX_FRAMES:
+        raise RouteFileError(f"cannot save route: n_frames {n} is not in 1..{MAX_FRAMES}")
+    if len(route.input_size) != 2 or not all(
+        1 <= int(v) <= MAX_INPUT_SIDE for v in route.input_size
+    ):
+        raise RouteFileError(
+            f"cannot save route: input_size {tuple(route.input_size)} is not in "
+            f"1..{MAX_INPUT_SIDE} each way"
+        )
+    for name in _MOTION:
+        if getattr(route.motion, name).shape != (n,):
+            raise RouteFileError(
+                f"cannot save route: motion/{name} has {getattr(route.motion, name).size} "
+                f"entries, not one per frame ({n})"
+            )
+    for p, (path, offset) in enumerate(zip(route.paths, route.config.teach.path_offsets,
+                                           strict=True)):  # fmt: skip
+        if int(path.offset_px) != offset:
+            raise RouteFileError(
+                f"cannot save route: path {p} has offset {path.offset_px} px, its "
+                f"configuration {offset} px"
+            )
+        if path.n_segments > min(MAX_SEGMENTS, n):
+            raise RouteFileError(
+                f"cannot save route: path {p} has {path.n_segments} segments, more than "
+                f"{min(MAX_SEGMENTS, n)} (n_frames {n})"
+            )
+        problem = _check_segments(np.asarray(path.start_frames, np.int64),
+                                  np.asarray(path.frame_counts, np.int64), n, f"path{p}")
+        if problem is not None:
+            raise RouteFileError(f"cannot save route: {problem}")
+
+
 def save_route(route: Route, path: str | os.PathLike[str]) -> int:
     """Write ``route`` to ``path`` atomically (see the module docstring for the format).
 
@@ -226,10 +364,19 @@ def save_route(route: Route, path: str | os.PathLike[str]) -> int:
     Raises
     ------
     RouteFileError
-        If the file cannot be written, or the route holds values the format cannot store.
+        If the file cannot be written, or the route holds values the format cannot store, or
+        is larger than the format's limits.
     """
     dest = Path(path)
+    start = time.time()
+    _check_route(route)
     arrays = _encode(route)
+    content = sum(a.nbytes for a, _ in arrays.values())
+    if content > MAX_ARRAY_BYTES:
+        raise RouteFileError(
+            f"cannot save route: its arrays take {content} bytes, more than a route file holds "
+            f"({MAX_ARRAY_BYTES})"
+        )
     now = datetime.now(UTC)
     try:
         version = importlib_metadata.version("gisthoming")
@@ -260,41 +407,47 @@ def save_route(route: Route, path: str | os.PathLike[str]) -> int:
         header = json.loads(json.dumps(header, allow_nan=False))
         header["header_sha256"] = _canonical_sha256(header)
         header_bytes = json.dumps(header, indent=1, sort_keys=True).encode()
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, RecursionError) as exc:
         raise RouteFileError(
             f"cannot save route to {dest}: metadata or configuration is not JSON ({exc})"
         ) from exc
+    if len(header_bytes) > MAX_HEADER_BYTES:
+        raise RouteFileError(
+            f"cannot save route to {dest}: its header takes {len(header_bytes)} bytes, more "
+            f"than a route file holds ({MAX_HEADER_BYTES}; is the metadata that large?)"
+        )
 
     def member(zf: zipfile.ZipFile, name: str, data: bytes) -> None:
         info = zipfile.ZipInfo(name, date_time=now.timetuple()[:6])
         info.compress_type, info.external_attr = zipfile.ZIP_DEFLATED, 0o644 << 16
         zf.writestr(info, data)
 
-    tmp_name: str | None = None
     try:
-        with tempfile.NamedTemporaryFile(
-            dir=dest.parent, prefix="." + dest.name + ".", suffix=".tmp", delete=False
-        ) as tmp:
-            tmp_name = tmp.name
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        fd, tmp = create_temp(dest)
+    except OSError as exc:
+        raise RouteFileError(write_error(dest, exc, "route file")) from exc
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            with zipfile.ZipFile(handle, "w", zipfile.ZIP_DEFLATED) as zf:
                 member(zf, HEADER_MEMBER, header_bytes)
                 for name, (a, _) in arrays.items():
                     buf = io.BytesIO()
                     npy_format.write_array(buf, a, allow_pickle=False)
                     member(zf, name + ".npy", buf.getvalue())
-            tmp.flush()
-            os.fsync(tmp.fileno())
-            n_bytes = os.fstat(tmp.fileno()).st_size
-        Path(tmp_name).chmod(stat.S_IMODE(dest.stat().st_mode) if dest.is_file() else 0o644)
-        Path(tmp_name).replace(dest)
-        tmp_name = None
-    except BaseException as exc:
-        if tmp_name is not None:
-            with contextlib.suppress(OSError):
-                Path(tmp_name).unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise RouteFileError(f"cannot write route file {dest}: {exc}") from exc
-        raise
+            handle.flush()
+            os.fsync(handle.fileno())
+            n_bytes = os.fstat(handle.fileno()).st_size
+        if content > _array_budget(n_bytes):
+            raise RouteFileError(
+                f"cannot save route to {dest}: its arrays compress more than a route file may "
+                f"({content} bytes in {n_bytes})"
+            )
+        place_temp(tmp, dest)
+    except OSError as exc:
+        raise RouteFileError(write_error(dest, exc, "route file")) from exc
+    finally:
+        tmp.unlink(missing_ok=True)
+    remove_stale_temps(dest, start)
     return n_bytes
 
 
@@ -313,6 +466,8 @@ def _open(path: Path) -> zipfile.ZipFile:
         st = path.stat()
         if stat.S_ISDIR(st.st_mode):
             raise _fail(path, "is a directory, not a route file")
+        if not stat.S_ISREG(st.st_mode):
+            raise _fail(path, "is not a regular file, not a route file")
         if st.st_size == 0:
             raise _fail(path, "empty file, not a route file")
         with path.open("rb") as f:
@@ -321,21 +476,49 @@ def _open(path: Path) -> zipfile.ZipFile:
     except (FileNotFoundError, NotADirectoryError) as exc:
         raise _fail(path, "no such route file") from exc
     except OSError as exc:
-        raise _fail(path, f"cannot read route file: {exc}") from exc
+        raise _fail(path, f"cannot read route file: {exc.strerror or exc}") from exc
     except _READ_ERRORS as exc:
         if magic == b"PK\x03\x04":
             raise _damaged(path, exc) from exc
         raise _fail(path, "not a gisthoming route file (not a ZIP archive)") from exc
 
 
+def _read_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, limit: int) -> bytes | None:
+    """The member's bytes, decompressed incrementally; None if it holds more than ``limit``."""
+    if info.file_size > limit:
+        return None
+    with zf.open(info) as f:
+        data = f.read(limit + 1)
+    return None if len(data) > limit else data
+
+
+def _check_members(zf: zipfile.ZipFile, path: Path) -> None:
+    """Refuse members that are encrypted or compressed other than with DEFLATE (or stored)."""
+    for info in zf.infolist():
+        if info.flag_bits & 0x1:
+            raise _fail(path, f"corrupt: member {info.filename!r} is encrypted")
+        if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+            raise _fail(
+                path,
+                f"corrupt: member {info.filename!r} uses compression method "
+                f"{info.compress_type} (route files use DEFLATE)",
+            )
+
+
 def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
     """Read and check the header member; return it and its configuration."""
-    names = zf.namelist()
-    if not names or names[0] != HEADER_MEMBER:
+    infos = zf.infolist()
+    if not infos or infos[0].filename != HEADER_MEMBER:
         raise _fail(path, f"not a gisthoming route file (no leading {HEADER_MEMBER})")
+    _check_members(zf, path)
+    raw = _read_member(zf, infos[0], MAX_HEADER_BYTES)
+    if raw is None:
+        raise _fail(path, f"corrupt header: larger than {MAX_HEADER_BYTES} bytes")
     try:
-        header = json.loads(zf.read(HEADER_MEMBER).decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        header = json.loads(raw.decode("utf-8"))
+    except RecursionError as exc:
+        raise _fail(path, "corrupt header (nested too deeply)") from exc
+    except ValueError as exc:  # not UTF-8, not JSON, or an integer of too many digits
         raise _fail(path, f"corrupt header ({exc})") from exc
     if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
         raise _fail(path, "not a gisthoming route file (wrong 'format' in header)")
@@ -355,7 +538,11 @@ def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
     for key, kind in _HEADER_KEYS.items():
         if not isinstance(header.get(key), kind) or isinstance(header.get(key), bool):
             raise _fail(path, f"corrupt header: missing or invalid {key!r}")
-    if header["header_sha256"] != _canonical_sha256(header):
+    try:
+        checksum = _canonical_sha256(header)
+    except RecursionError as exc:
+        raise _fail(path, "corrupt header (nested too deeply)") from exc
+    if header["header_sha256"] != checksum:
         raise _fail(path, "corrupt: checksum mismatch in header")
     try:
         data = header["config"]
@@ -364,11 +551,18 @@ def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
             data = {**data, "teach": {"heading_columns": 0, **data["teach"]}}
         # Repeat-time options of earlier versions map onto this version's (or are dropped).
         config = Config.from_dict(upgrade_config_dict(data))
-    except (ConfigError, TypeError, ValueError, AttributeError) as exc:
+    except (ConfigError, TypeError, ValueError, AttributeError, OverflowError,
+            RecursionError) as exc:  # fmt: skip
         raise _fail(path, f"invalid configuration in header ({exc})") from exc
-    size, paths = header["input_size"], header["paths"]
-    if len(size) != 2 or not all(isinstance(v, int) for v in size) or header["n_frames"] < 0:
-        raise _fail(path, "corrupt header: invalid 'input_size' or 'n_frames'")
+    n_frames, size, paths = header["n_frames"], header["input_size"], header["paths"]
+    if not 1 <= n_frames <= MAX_FRAMES:
+        raise _fail(path, f"corrupt header: n_frames {n_frames} is not in 1..{MAX_FRAMES}")
+    if len(size) != 2 or not all(
+        type(v) is int and 1 <= v <= MAX_INPUT_SIDE for v in size
+    ):
+        raise _fail(
+            path, f"corrupt header: input_size must be [width, height] in 1..{MAX_INPUT_SIDE}"
+        )
     if header["storage"] != config.teach.storage:
         raise _fail(
             path,
@@ -376,12 +570,25 @@ def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
             f"configuration's {config.teach.storage!r}",
         )
     if len(paths) != config.teach.n_paths or not all(
-        isinstance(p, dict)
-        and isinstance(p.get("offset_px"), int)
-        and isinstance(p.get("n_segments"), int)
+        isinstance(p, dict) and type(p.get("offset_px")) is int
+        and type(p.get("n_segments")) is int
         for p in paths
-    ):
+    ):  # fmt: skip
         raise _fail(path, f"corrupt header: 'paths' must list {config.teach.n_paths} paths")
+    most = min(MAX_SEGMENTS, n_frames)
+    for p, (info, offset) in enumerate(zip(paths, config.teach.path_offsets, strict=True)):
+        if info["offset_px"] != offset:
+            raise _fail(
+                path,
+                f"corrupt header: paths[{p}].offset_px {info['offset_px']} is not the "
+                f"configuration's teach.path_offsets[{p}] {offset}",
+            )
+        if not 1 <= info["n_segments"] <= most:
+            raise _fail(
+                path,
+                f"corrupt header: paths[{p}].n_segments {info['n_segments']} is not in "
+                f"1..{most} (n_frames {n_frames}, at most {MAX_SEGMENTS})",
+            )
     return header, config
 
 
@@ -391,7 +598,8 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
     Raises
     ------
     RouteFileError
-        If the file is missing, foreign, corrupt, or of an unsupported format version.
+        If the file is missing, foreign, corrupt, of an unsupported format version, or
+        declares more than the format's limits.
     """
     p = Path(path)
     with _open(p) as zf:
@@ -403,41 +611,92 @@ def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
             raise _damaged(p, exc) from exc
 
 
+def _npy(data: bytes) -> tuple[tuple[int, ...], bool, np.dtype[Any], int]:
+    """(shape, fortran_order, dtype, offset of the data) of a ``.npy`` member's bytes."""
+    fp = io.BytesIO(data)
+    version = npy_format.read_magic(fp)
+    if version == (1, 0):
+        shape, fortran, dtype = npy_format.read_array_header_1_0(fp)
+    elif version == (2, 0):
+        shape, fortran, dtype = npy_format.read_array_header_2_0(fp)
+    else:
+        raise ValueError(f"unsupported .npy format version {version}")
+    return tuple(shape), bool(fortran), dtype, fp.tell()
+
+
 def _arrays(
     zf: zipfile.ZipFile, header: dict[str, Any], config: Config, path: Path
 ) -> dict[str, NDArray[Any]]:
-    """Read every array member, checking it against the header's dtype, shape and sha256."""
+    """Read every array member, checking it against the header's dtype, shape and sha256.
+
+    Every declared shape is checked against the segments, frames and configuration, and their
+    total against the file's size, before any member is decompressed.
+    """
     heading = config.teach.heading_columns > 0
     layout = _layout(header["storage"], len(header["paths"]), heading)
     entries: dict[str, Any] = header["arrays"]
     if set(entries) != set(layout):
         extra = sorted(set(entries) ^ set(layout))
         raise _fail(path, f"corrupt header: array list does not match the format ({extra[0]})")
-    if sorted(zf.namelist()) != sorted([HEADER_MEMBER, *(n + ".npy" for n in layout)]):
-        raise _fail(path, "corrupt: archive members do not match the header's arrays")
-    out: dict[str, NDArray[Any]] = {}
+    shapes = _shapes(config, header["n_frames"], [p["n_segments"] for p in header["paths"]])
     for name, (dtype, encoding) in layout.items():
         entry = entries[name]
-        a = npy_format.read_array(io.BytesIO(zf.read(name + ".npy")), allow_pickle=False)
-        expected = {"dtype": dtype, "encoding": encoding, "shape": list(a.shape)}
+        shape, why = shapes[name]
+        expected = {"dtype": dtype, "encoding": encoding, "shape": list(shape)}
         if not isinstance(entry, dict) or any(entry.get(k) != v for k, v in expected.items()):
             raise _fail(
                 path,
-                f"corrupt: array {name} ({a.dtype.name}, shape {list(a.shape)}) "
-                f"does not match the header ({_brief(entry)})",
+                f"corrupt header: array {name} ({_brief(entry)}) does not match the route: "
+                f"expected {dtype}, shape {list(shape)}, encoding {encoding!r} ({why})",
             )
-        if a.dtype != np.dtype(dtype).newbyteorder("<"):
-            raise _fail(path, f"corrupt: array {name} is {a.dtype.str}, expected {dtype}")
-        if entry.get("sha256") != _sha256(a):
+    total = sum(_nbytes(shapes[n][0], d) for n, (d, _) in layout.items())
+    file_bytes = path.stat().st_size
+    if total > MAX_ARRAY_BYTES:
+        raise _fail(
+            path, f"corrupt header: declares {total} bytes of arrays, more than a route file "
+            f"holds ({MAX_ARRAY_BYTES})"
+        )  # fmt: skip
+    if total > _array_budget(file_bytes):
+        raise _fail(
+            path,
+            f"corrupt header: declares {total} bytes of arrays in a file of {file_bytes} bytes "
+            f"(more than {ARRAY_BYTES_PER_FILE_BYTE} times its size: a compression bomb?)",
+        )
+    if sorted(zf.namelist()) != sorted([HEADER_MEMBER, *(n + ".npy" for n in layout)]):
+        raise _fail(path, "corrupt: archive members do not match the header's arrays")
+    out: dict[str, NDArray[Any]] = {}
+    for name, (dtype, _) in layout.items():
+        shape = shapes[name][0]
+        want = np.dtype(dtype).newbyteorder("<")
+        size = _nbytes(shape, dtype)
+        data = _read_member(zf, zf.getinfo(name + ".npy"), size + _NPY_HEADER_BYTES)
+        if data is None:
+            raise _fail(path, f"corrupt: member {name}.npy is larger than its array")
+        try:
+            got_shape, fortran, got_dtype, offset = _npy(data)
+        except (ValueError, SyntaxError, TypeError, struct.error) as exc:
+            raise _fail(path, f"corrupt: array {name} has no valid .npy header ({exc})") from exc
+        if got_dtype != want or got_shape != shape or fortran:
+            raise _fail(
+                path,
+                f"corrupt: array {name} ({got_dtype.str}, shape {list(got_shape)}"
+                f"{', Fortran order' if fortran else ''}) does not match the header "
+                f"({want.str}, shape {list(shape)})",
+            )
+        if len(data) - offset != size:
+            raise _fail(path, f"corrupt: array {name} has {len(data) - offset} bytes of data, "
+                        f"expected {size}")  # fmt: skip
+        view = memoryview(data)[offset:]
+        if entries[name].get("sha256") != hashlib.sha256(view).hexdigest():
             raise _fail(path, f"corrupt: checksum mismatch in {name}")
-        out[name] = a
+        out[name] = np.frombuffer(view, dtype=want).reshape(shape)
     return out
 
 
 def _brief(entry: Any) -> str:
     if not isinstance(entry, dict):
-        return f"entry {entry!r}"
-    return ", ".join(f"{k} {entry.get(k)!r}" for k in ("dtype", "shape", "encoding"))
+        return f"entry {entry!r}"[:200]
+    return ", ".join(f"{k} {entry.get(k)!r}"[:80] for k in ("dtype", "shape", "encoding"))
 
 
 def _decode(arrays: dict[str, NDArray[Any]], base: str, name: str, storage: str) -> Any:
@@ -450,45 +709,43 @@ def _decode(arrays: dict[str, NDArray[Any]], base: str, name: str, storage: str)
     if storage != "q8":
         return a
     if name == "components":
-        scale = arrays[f"{base}/{name}_q8_scale"]
-        if scale.shape != a.shape[:-1]:
-            raise ValueError(f"{base}/{name}_q8_scale has shape {scale.shape}")
-        return a * scale[..., None]
+        a *= arrays[f"{base}/{name}_q8_scale"][..., None]
+        return a
     params = arrays[f"{base}/{name}_q8_params"]
-    if params.shape != (*a.shape[:-1], 2):
-        raise ValueError(f"{base}/{name}_q8_params has shape {params.shape}")
-    return params[..., :1] + a * params[..., 1:]
+    a *= params[..., 1:]
+    a += params[..., :1]
+    return a
 
 
 def _route(
     header: dict[str, Any], config: Config, arrays: dict[str, NDArray[Any]], path: Path
 ) -> Route:
     """Build the :class:`Route` from checked arrays."""
+    n_frames = header["n_frames"]
     try:
         paths = []
         for p, info in enumerate(header["paths"]):
             base, storage = f"path{p}", header["storage"]
+            counts = arrays[f"{base}/frame_counts"].astype(np.int64)
+            starts = arrays[f"{base}/start_frames"].astype(np.int64)
+            problem = _check_segments(starts, counts, n_frames, base)
+            if problem is not None:
+                raise _fail(path, f"corrupt: {problem}")
             vectors = _vectors(config.teach.heading_columns > 0)
             fields = {n: _decode(arrays, base, n, storage) for n in vectors}
             fields |= {
                 n: arrays[f"{base}/{n}"].astype(np.float32) for n in ("eigenvalues", "contrast")
             }
-            fields |= {
-                n: arrays[f"{base}/{n}"].astype(np.int64) for n in ("frame_counts", "start_frames")
-            }
             for n, a in fields.items():
                 if not np.isfinite(a).all():
                     raise _fail(path, f"corrupt: non-finite values in {base}/{n}")
-            if fields["keyframes"].ndim != 2 or len(fields["keyframes"]) != info["n_segments"]:
-                raise _fail(
-                    path, f"corrupt: {base}/keyframes does not have {info['n_segments']} segments"
-                )
-            paths.append(PathModel(offset_px=info["offset_px"], **fields))
+            paths.append(PathModel(offset_px=info["offset_px"], frame_counts=counts,
+                                   start_frames=starts, **fields))
         motion = TaughtMotion(**{n: arrays[f"motion/{n}"].astype(np.float64) for n in _MOTION})
         return Route(
             config=config,
             paths=tuple(paths),
-            n_frames=header["n_frames"],
+            n_frames=n_frames,
             input_size=tuple(header["input_size"]),
             motion=motion,
             metadata=header["metadata"],
@@ -513,7 +770,8 @@ def load_route(path: str | os.PathLike[str]) -> Route:
     ------
     RouteFileError
         On any problem (missing, foreign, truncated, corrupt, unsupported version, invalid
-        content), with a one-line message naming the file and the problem.
+        content, more than the format's limits), with a one-line message naming the file and
+        the problem.
     """
     p = Path(path)
     with _open(p) as zf:

@@ -13,13 +13,16 @@ the scheme, so that importing gisthoming imports no ROS or simulator code; a pro
 call :func:`register_source` at run time.
 
 Images are 8-bit: ``(H, W)`` grey or ``(H, W, 3)`` BGR as OpenCV gives them. 16-bit images are
-scaled by 1/257, alpha channels are dropped.
+scaled by 1/257, alpha channels are dropped. An image file's size is read from its header before
+it is decoded (:func:`read_image`): images of more than :data:`MAX_IMAGE_PIXELS` pixels, and
+files that end before their image does, are refused.
 """
 
 from __future__ import annotations
 
 import os
 import re
+import struct
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -183,12 +186,214 @@ def normalise_image(image: NDArray[Any], what: str) -> ImageArray:
     return np.ascontiguousarray(image, dtype=np.uint8)
 
 
+#: Most pixels (width x height) of an image read from a file: 8K UHD (7680 x 4320) fits.
+MAX_IMAGE_PIXELS = 2**25
+#: Largest image file read (bytes): an uncompressed 16-bit RGB TIFF of MAX_IMAGE_PIXELS fits.
+MAX_IMAGE_FILE_BYTES = 2**28
+
+_JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
+
+
+class _ImageHeaderError(ValueError):
+    """What is wrong with an image file's bytes (the reason of a :class:`SourceError`)."""
+
+
+def _u16(data: bytes, at: int, order: str = ">") -> int:
+    return int(struct.unpack_from(f"{order}H", data, at)[0])
+
+
+def _u32(data: bytes, at: int, order: str = ">") -> int:
+    return int(struct.unpack_from(f"{order}I", data, at)[0])
+
+
+def _png_size(data: bytes) -> tuple[int, int]:
+    if data[12:16] != b"IHDR":
+        raise _ImageHeaderError("corrupt or not an image")
+    if data.rfind(b"\x00\x00\x00\x00IEND") < 0:
+        raise _ImageHeaderError("truncated: the PNG file ends before its image does")
+    return _u32(data, 16), _u32(data, 20)
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int]:
+    """Width and height from the frame header; the file must end its scans (EOI marker)."""
+    pos, size = 2, None
+    while True:
+        pos = data.index(b"\xff", pos)  # (libjpeg too skips stray bytes before a marker)
+        while data[pos] == 0xFF:  # fill bytes
+            pos += 1
+        marker = data[pos]
+        pos += 1
+        if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # no length
+            continue
+        if marker == 0xD9:
+            raise _ImageHeaderError("corrupt or not an image")
+        length = _u16(data, pos)
+        if length < 2:
+            raise _ImageHeaderError("corrupt or not an image")
+        if marker in _JPEG_SOF:
+            size = _u16(data, pos + 5), _u16(data, pos + 3)
+        if marker == 0xDA:  # start of scan: the entropy-coded data follows
+            break
+        pos += length
+    if size is None or 0 in size:
+        raise _ImageHeaderError("corrupt or not an image")
+    # Inside the scans 0xFF is always followed by 0x00 or a restart marker, so the end of
+    # image marker is found only where the image ends.
+    if data.find(b"\xff\xd9", pos) < 0:
+        raise _ImageHeaderError("truncated: the JPEG file ends before its image does")
+    return size
+
+
+def _bmp_size(data: bytes) -> tuple[int, int]:
+    header = _u32(data, 14, "<")
+    if header == 12:
+        w, h, bits, compression = _u16(data, 18, "<"), _u16(data, 20, "<"), _u16(data, 24, "<"), 0
+    else:
+        w, h = struct.unpack_from("<ii", data, 18)
+        bits, compression = _u16(data, 28, "<"), _u32(data, 30, "<")
+        h = abs(h)
+    rows = ((bits * w + 31) // 32) * 4 * h  # uncompressed rows: their size is known
+    if compression in (0, 3) and w > 0 and _u32(data, 10, "<") + rows > len(data):
+        raise _ImageHeaderError("truncated: the BMP file ends before its image does")
+    return int(w), int(h)
+
+
+def _tiff_size(data: bytes) -> tuple[int, int]:
+    """Width and height of the first image (the one OpenCV reads) of a TIFF or BigTIFF file."""
+    order = "<" if data[:2] == b"II" else ">"
+    big = _u16(data, 2, order) == 43
+    if big:
+        (at,) = struct.unpack_from(f"{order}Q", data, 8)
+        (count,) = struct.unpack_from(f"{order}Q", data, at)
+        entry, first = 20, at + 8
+    else:
+        at = _u32(data, 4, order)
+        count, entry, first = _u16(data, at, order), 12, at + 2
+    found: dict[int, int] = {}
+    for k in range(min(int(count), 4096)):
+        e = first + k * entry
+        tag, kind = struct.unpack_from(f"{order}HH", data, e)
+        if tag in (256, 257):
+            value_at = e + (12 if big else 8)
+            found[tag] = _u16(data, value_at, order) if kind == 3 else (
+                int(struct.unpack_from(f"{order}Q", data, value_at)[0]) if kind == 16
+                else _u32(data, value_at, order))  # fmt: skip
+    if 256 not in found or 257 not in found:
+        raise _ImageHeaderError("corrupt or not an image")
+    return found[256], found[257]
+
+
+def _webp_size(data: bytes) -> tuple[int, int]:
+    if _u32(data, 4, "<") + 8 > len(data):
+        raise _ImageHeaderError("truncated: the WebP file ends before its image does")
+    chunk = data[12:16]
+    if chunk == b"VP8 " and data[23:26] == b"\x9d\x01\x2a":
+        return _u16(data, 26, "<") & 0x3FFF, _u16(data, 28, "<") & 0x3FFF
+    if chunk == b"VP8L" and data[20] == 0x2F:
+        bits = _u32(data, 21, "<")
+        return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
+    if chunk == b"VP8X":
+        return int.from_bytes(data[24:27], "little") + 1, int.from_bytes(data[27:30], "little") + 1
+    raise _ImageHeaderError("corrupt or not an image")
+
+
+def _pnm_size(data: bytes) -> tuple[int, int]:
+    """Width and height of a PBM/PGM/PPM (P1-P6), PAM (P7) or PFM (PF, Pf) header."""
+    head = data[:4096]
+    if head[:2] == b"P7":
+        fields = dict(
+            line.split(None, 1) for line in head.split(b"\n")[1:] if len(line.split(None, 1)) == 2
+        )
+        return int(fields[b"WIDTH"]), int(fields[b"HEIGHT"])
+    tokens: list[bytes] = []
+    for line in head.split(b"\n"):
+        tokens += line.split(b"#", 1)[0].split()
+        if len(tokens) >= 3:
+            return int(tokens[1]), int(tokens[2])
+    raise _ImageHeaderError("corrupt or not an image")
+
+
+def _image_size(data: bytes) -> tuple[int, int]:
+    """(width, height) from an image file's header, without decoding it.
+
+    Raises
+    ------
+    _ImageHeaderError
+        If the format is not one gisthoming reads, or the header is corrupt or truncated.
+    """
+    readers: list[tuple[bytes, Callable[[bytes], tuple[int, int]]]] = [
+        (b"\x89PNG\r\n\x1a\n", _png_size), (b"\xff\xd8", _jpeg_size), (b"BM", _bmp_size),
+        (b"II*\x00", _tiff_size), (b"MM\x00*", _tiff_size), (b"II+\x00", _tiff_size),
+        (b"MM\x00+", _tiff_size),
+    ]  # fmt: skip
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP":
+        readers.append((data[:4], _webp_size))
+    if data[:1] == b"P" and data[1:2] in b"1234567fF" and data[1:2]:
+        readers.append((data[:2], _pnm_size))
+    for magic, reader in readers:
+        if data.startswith(magic):
+            try:
+                return reader(data)
+            except (struct.error, IndexError, ValueError, KeyError) as exc:
+                if isinstance(exc, _ImageHeaderError):
+                    raise
+                raise _ImageHeaderError("corrupt or not an image") from None
+    raise _ImageHeaderError("not a PNG, JPEG, BMP, TIFF, WebP or PNM image")
+
+
+def read_image(path: str | os.PathLike[str]) -> ImageArray:
+    """Read an image file as 8-bit grey or BGR (see :func:`normalise_image`).
+
+    The header is read first: an image of more than :data:`MAX_IMAGE_PIXELS` pixels, or a
+    file larger than :data:`MAX_IMAGE_FILE_BYTES`, is refused before it is decoded, and so is
+    a PNG, JPEG, BMP or WebP file that ends before its image does. PNG, JPEG, BMP, TIFF, WebP
+    and PNM (PBM, PGM, PPM, PAM, PFM) files are read, whatever their names' extensions.
+
+    Raises
+    ------
+    SourceError
+        ``cannot read image PATH (REASON)``: missing, unreadable, too large, truncated,
+        corrupt, or not an image.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_IMAGE_FILE_BYTES:
+                raise SourceError(f"cannot read image {path} (a file of {size} bytes; images of "
+                                  f"at most {MAX_IMAGE_FILE_BYTES} bytes are read)")
+            data = f.read(MAX_IMAGE_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise SourceError(f"cannot read image {path} (file vanished)") from None
+    except OSError as exc:
+        raise SourceError(f"cannot read image {path} ({exc.strerror or exc})") from None
+    try:
+        width, height = _image_size(data)
+    except _ImageHeaderError as exc:
+        raise SourceError(f"cannot read image {path} ({exc})") from None
+    if width < 1 or height < 1:
+        raise SourceError(f"cannot read image {path} (corrupt or not an image)")
+    if width * height > MAX_IMAGE_PIXELS:
+        raise SourceError(
+            f"cannot read image {path} ({width}x{height} pixels; images of at most "
+            f"{MAX_IMAGE_PIXELS} pixels are read, e.g. 7680x4320)"
+        )
+    try:
+        raw = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error:
+        raw = None
+    if raw is None or raw.size == 0:
+        raise SourceError(f"cannot read image {path} (corrupt or not an image)")
+    return normalise_image(raw, str(path))
+
+
 class ImageFolder(BaseSource):
     """Images in a folder (not recursive), in natural name order (see :func:`natural_key`).
 
     Files are selected by extension (case-insensitive); hidden files (names starting with
-    ``"."``) and other files are ignored. Unreadable images raise :class:`SourceError` when
-    iteration reaches them. Frames have no timestamps.
+    ``"."``) and other files are ignored. Unreadable, truncated or too large images
+    (:func:`read_image`) raise :class:`SourceError` when iteration reaches them. Frames have no
+    timestamps.
 
     Parameters
     ----------
@@ -241,11 +446,7 @@ class ImageFolder(BaseSource):
         """Yield one frame per file; raise :class:`SourceError` at an unreadable file."""
         self._check_open()
         for index, path in enumerate(self.files):
-            raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-            if raw is None:
-                why = "corrupt or not an image" if path.is_file() else "file vanished"
-                raise SourceError(f"cannot read image {path} ({why})")
-            yield Frame(normalise_image(raw, str(path)), index, name=path.name)
+            yield Frame(read_image(path), index, name=path.name)
 
 
 class _CaptureSource(BaseSource):

@@ -7,7 +7,8 @@ the ``imageio-ffmpeg`` package (in the ``sim`` extra; ``IMAGEIO_FFMPEG_EXE`` pic
 and falls back to OpenCV's ``mp4v`` with a one-line warning when there is none; ``*.avi`` is
 Motion JPEG through OpenCV.
 
-The video goes to a hidden temporary file beside the target and is renamed into place by
+The video goes to a hidden temporary file beside the target, of a name of its own created
+exclusively (:func:`gisthoming.jsonio.create_temp`), and is renamed into place by
 :meth:`VideoWriter.close`: an interrupted or failed run leaves no half-written video.
 """
 
@@ -19,6 +20,7 @@ import math
 import os
 import re
 import subprocess
+import time
 import warnings
 from collections.abc import Callable, Generator
 from pathlib import Path
@@ -30,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.errors import GisthomingError
+from gisthoming.jsonio import TEMP_SUFFIX, create_temp, place_temp, remove_stale_temps, write_error
 
 VIDEO_SUFFIXES = (".mp4", ".avi")
 H264_CRF = 23
@@ -100,7 +103,9 @@ class VideoWriter:
         self.fps = fps if math.isfinite(fps) and fps > 0 else 10.0
         self.frames = 0
         self.size: tuple[int, int] | None = None  # (width, height) of the first frame
-        self._tmp = self.path.with_name(f".{self.path.name}.tmp{self.path.suffix}")
+        self._tmp: Path | None = None  # created with the first frame
+        self._suffix = TEMP_SUFFIX + self.path.suffix  # the encoders go by the suffix
+        self._start = time.time()
         self._cv: cv2.VideoWriter | None = None
         self._pipe: Generator[None, Any, None] | None = None
         self._closed = False
@@ -137,9 +142,18 @@ class VideoWriter:
             raise GisthomingError(f"cannot write video {self.path}: {exc}") from exc
         self.frames += 1
 
+    def _drop_tmp(self) -> None:
+        if self._tmp is not None:
+            self._tmp.unlink(missing_ok=True)
+
     def _open(self) -> None:
         assert self.size is not None
         w, h = self.size
+        try:
+            fd, self._tmp = create_temp(self.path, self._suffix)
+        except OSError as exc:
+            raise GisthomingError(write_error(self.path, exc, "video")) from exc
+        os.close(fd)
         if self.codec == "h264":
             imageio_ffmpeg: Any = importlib.import_module("imageio_ffmpeg")
             pipe: Generator[None, Any, None] = imageio_ffmpeg.write_frames(
@@ -156,7 +170,7 @@ class VideoWriter:
         writer = cv2.VideoWriter(str(self._tmp), fourcc, self.fps, (w + w % 2, h + h % 2))
         if not writer.isOpened():
             writer.release()
-            self._tmp.unlink(missing_ok=True)
+            self._drop_tmp()
             raise GisthomingError(f"cannot write video {self.path} (OpenCV has no "
                                   f"{self.codec} encoder)")
         self._cv = writer
@@ -181,20 +195,21 @@ class VideoWriter:
         try:
             self._finish()
         except OSError as exc:
-            self._tmp.unlink(missing_ok=True)
-            raise GisthomingError(f"cannot write video {self.path}: {exc}") from exc
-        if not self.frames:
-            self._tmp.unlink(missing_ok=True)
+            self._drop_tmp()
+            raise GisthomingError(write_error(self.path, exc, "video")) from exc
+        if not self.frames or self._tmp is None:
+            self._drop_tmp()
             return None
         if not self._tmp.is_file() or self._tmp.stat().st_size == 0:
-            self._tmp.unlink(missing_ok=True)
+            self._drop_tmp()
             raise GisthomingError(f"cannot write video {self.path}: the encoder wrote nothing")
         try:
-            self._tmp.replace(self.path)
+            place_temp(self._tmp, self.path)
         except OSError as exc:
-            self._tmp.unlink(missing_ok=True)
-            raise GisthomingError(f"cannot write video {self.path}: {exc.strerror}") from exc
+            self._drop_tmp()
+            raise GisthomingError(write_error(self.path, exc, "video")) from exc
         self._placed = True
+        remove_stale_temps(self.path, self._start, self._suffix)
         return self.path
 
     def discard(self) -> None:
@@ -208,7 +223,7 @@ class VideoWriter:
         except OSError:
             pass
         finally:
-            self._tmp.unlink(missing_ok=True)
+            self._drop_tmp()
             if self._placed:
                 self.path.unlink(missing_ok=True)
                 self._placed = False

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,8 @@ from gisthoming.commandline import check_writable, config_from_args, progress_fa
 from gisthoming.errors import GisthomingError
 
 SCENARIO_NAMES = ("hallway", "turn", "tight", "outdoor")
+#: The shortest route a trial is run on (m): a shorter one teaches a frame or two.
+MIN_LENGTH_M = 1.0
 
 
 def _offsets(text: str) -> tuple[int, ...]:
@@ -52,7 +55,7 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--seed", type=int, default=0,
                    help="seed of the worlds, noise and start offsets (default 0)")
     s.add_argument("--length", type=float, metavar="M",
-                   help="use only the first M metres of the route")
+                   help=f"use only the first M metres of the route (at least {MIN_LENGTH_M:g})")
     s.add_argument("--teach-lighting", metavar="NAME",
                    help="lighting of the teach run (outdoor: afternoon; indoor: indoor)")
     s.add_argument("--repeat-lighting", metavar="NAME",
@@ -82,7 +85,7 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--lateral", type=float, default=0.3, metavar="M",
                    help="largest sideways start offset in m (default 0.3)")
     s.add_argument("--yaw", type=float, default=10.0, metavar="DEG",
-                   help="largest start yaw offset in degrees (default 10)")
+                   help="largest start yaw offset in degrees, 0 to 180 (default 10)")
     s.add_argument("--noise", type=float, default=0.05,
                    help="wheel speed noise, relative (default 0.05)")
     s.add_argument("--slip", type=float, default=0.03,
@@ -102,6 +105,31 @@ def add_subcommand(sub: Any) -> None:
                    "taught path (default 1.0)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_simulate)
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Refuse option values no trial can run with (before anything is loaded or rendered).
+
+    Raises
+    ------
+    GisthomingError
+        Naming the option and the value.
+    """
+    if args.trials < 1:
+        raise GisthomingError(f"--trials must be >= 1, got {args.trials}")
+    if args.video_every < 1:
+        raise GisthomingError(f"--video-every must be >= 1, got {args.video_every}")
+    if args.seed < 0:
+        raise GisthomingError(f"--seed must be >= 0, got {args.seed}")
+    if args.length is not None and not (math.isfinite(args.length)
+                                        and args.length >= MIN_LENGTH_M):
+        raise GisthomingError(
+            f"--length must be a number of metres >= {MIN_LENGTH_M:g}, got {args.length:g}"
+        )
+    if not (math.isfinite(args.yaw) and 0 <= args.yaw <= 180):
+        raise GisthomingError(f"--yaw must be in 0..180 degrees, got {args.yaw:g}")
+    if not (math.isfinite(args.lateral) and args.lateral >= 0):
+        raise GisthomingError(f"--lateral must be a number of metres >= 0, got {args.lateral:g}")
 
 
 def trial_config(args: argparse.Namespace) -> Any:
@@ -135,10 +163,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise GisthomingError(f"give a scenario ({', '.join(SCENARIO_NAMES)}) or --world/--route")
     if args.scenario is not None and args.world is not None:
         raise GisthomingError("give either a scenario or --world/--route, not both")
-    if args.trials < 1:
-        raise GisthomingError(f"--trials must be >= 1, got {args.trials}")
-    if args.video_every < 1:
-        raise GisthomingError(f"--video-every must be >= 1, got {args.video_every}")
+    check_options(args)
     outputs = [Path(p) for p in (args.output, args.plot, args.save_route) if p]
     if args.video and Path(args.video).suffix.lower() in (".mp4", ".avi"):
         outputs.append(Path(args.video))
@@ -250,6 +275,10 @@ def _plot(report: Any, scene: Any, tc: Any, path: Path) -> None:
     )
 
 
+def _number(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
 def table(report: Any) -> str:
     """The printed result table of a :class:`~gisthoming.sim.experiment.Report`."""
     s = report.summary
@@ -257,7 +286,8 @@ def table(report: Any) -> str:
     lines = [
         f"{report.scenario}: taught {d['path_length_m']:.1f} m in {d['teach_frames']} frames "
         f"({d['settings']['teach_lighting']}), {d['segments']} segments per path "
-        f"({d['segments_per_m']:.1f}/m), route {report.route_bytes / 1024:.0f} KB; repeated "
+        f"({_number(d['segments_per_m'], '.1f')}/m), route {report.route_bytes / 1024:.0f} KB; "
+        "repeated "
         f"{s.trials}x ({d['settings']['repeat_lighting']})",
         f"{'trial':>5} {'ok':>3} {'xtrack mean':>11} {'xtrack max':>10} {'goal err':>8} "
         f"{'segments':>9} {'frames':>6} {'fps':>5}  result",

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import io
 import json
 import math
 import os
+import stat
 import subprocess
 import sys
+import time
 import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -25,6 +28,7 @@ import numpy as np
 import pytest
 
 import gisthoming
+from crafted import measured_cli
 from gisthoming import cli
 from gisthoming.config import Config
 from gisthoming.synthetic import SyntheticRun
@@ -969,3 +973,224 @@ def test_repeat_records_a_video_and_a_live_view(route: Path, folders: tuple[Path
     assert frames == N_FRAMES
     assert view.stat().st_size > 10_000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dash.mp4", "run.rrd"]  # no temp
+
+
+# --- hostile input: crafted route files, names, output files, start-up ----------------------
+
+
+@pytest.fixture(scope="module")
+def crafted_routes(route: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Route files a tester crafted from the taught one (checksums recomputed)."""
+    from crafted import bomb, members_of, rezip
+
+    root = tmp_path_factory.mktemp("crafted")
+    header = json.loads(members_of(route)[HEADER])
+    config = header["config"]
+    cases: dict[str, Path] = {}
+    for name, changes in {
+        "frames": {"n_frames": 10**9},
+        "height": {"config": {**config, "image": {**config["image"], "height": 20_000}}},
+        "infinity": {"config": {**config, "gist": {**config["gist"], "boundary": math.inf}}},
+    }.items():
+        cases[name] = root / f"{name}.route"
+        rebuild_route(route, cases[name], **changes)
+    members = members_of(route)
+    cases["header"] = root / "header.route"  # 1 GiB of whitespace after the header's JSON
+    cases["header"].write_bytes(rezip(members, {HEADER: bomb(members[HEADER], 32, 1024)}))
+    cases["bomb"] = root / "bomb.route"  # a member that decompresses to 1 GiB
+    member = "motion/timestamps.npy"
+    cases["bomb"].write_bytes(rezip(members, {member: bomb(members[member][:128], 0, 1024)}))
+    starts = members["path1/start_frames.npy"]
+    cases["starts"] = root / "starts.route"  # the last segment starts past the last frame
+    from crafted import npy, reseal
+
+    a = np.load(io.BytesIO(starts))
+    a[-1] = N_FRAMES + 5
+    header["arrays"]["path1/start_frames"]["sha256"] = hashlib.sha256(a.tobytes()).hexdigest()
+    cases["starts"].write_bytes(rezip({**members, HEADER: reseal(header),
+                                       "path1/start_frames.npy": npy(a)}))
+    return cases
+
+
+HEADER = "gisthoming-route.json"
+
+
+@pytest.mark.parametrize("command", ["info", "repeat"])
+@pytest.mark.parametrize(
+    ("case", "mentions"),
+    [
+        ("frames", "n_frames 1000000000 is not in 1..1000000"),
+        ("height", "image.height must be an integer in 16..4096, got 20000"),
+        ("infinity", "gist.boundary must be an integer, got inf"),
+        ("header", "corrupt header: larger than 4194304 bytes"),
+        ("bomb", "member motion/timestamps.npy is larger than its array"),
+        ("starts", f"path1/start_frames: segment {{}} starts at frame {N_FRAMES + 5}"),
+    ],
+)
+def test_crafted_route_files_are_refused_in_bounded_memory_and_time(
+    command: str, case: str, mentions: str, crafted_routes: dict[str, Path],
+    folders: tuple[Path, Path], tmp_path: Path,
+) -> None:  # fmt: skip
+    path = crafted_routes[case]
+    log = tmp_path / "out.jsonl"
+    args = ["info", path] if command == "info" else ["repeat", path, folders[1], "--jsonl", log]
+    result = measured_cli(*args)
+    done = subprocess.CompletedProcess(args, result["status"], result["stdout"],
+                                       result["stderr"])
+    if "{}" in mentions:
+        mentions = mentions.partition("{}")[2]
+    line = assert_user_error(done, mentions=mentions)
+    assert str(path) in line
+    assert result["peak_mb"] < 500 and result["seconds"] < 2, result
+    assert listing(tmp_path) == []
+
+
+def test_info_prints_metadata_as_printable_text(route: Path, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """Terminal escapes, line breaks and bidi overrides in metadata.source come out escaped."""
+    evil = tmp_path / "evil.route"
+    source = "folder \x1b[2J\x1b]0;owned\x07 \u202eexe.gpj\nsecond line"
+    rebuild_route(route, evil, metadata={"source": source})
+    text = ok(run_main(capsys, "info", evil)).stdout
+    assert "\x1b" not in text and "\u202e" not in text and "\x07" not in text
+    assert r"taught from     folder \x1b[2J\x1b]0;owned\x07 \u202eexe.gpj\nsecond line (" in text
+    assert len(text.splitlines()) == 10
+    data = info_json(evil, capsys)  # JSON keeps the value as it is
+    assert data["metadata"]["source"] == source
+
+
+def test_teach_prints_a_source_name_as_printable_text(
+    folders: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    frames = tmp_path / "run\x1b[31m"
+    frames.mkdir()
+    for p in sorted(folders[0].iterdir())[:5]:
+        (frames / p.name).write_bytes(p.read_bytes())
+    result = ok(run_main(capsys, "teach", frames, "-o", tmp_path / "r.route", "-q"))
+    assert "\x1b" not in result.stdout and r"run\x1b[31m" in result.stdout
+
+
+def test_repeat_log_does_not_follow_a_planted_link(
+    route: Path, folders: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The log's temporary file has a name of its own, created exclusively: a link planted at
+    the old fixed name (or any other) is not written through."""
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    log = tmp_path / "out.jsonl"
+    (tmp_path / ".out.jsonl.tmp").symlink_to(victim)
+    ok(run_main(capsys, "repeat", route, folders[1], "--jsonl", log, "-q"))
+    assert victim.read_text() == "precious"
+    assert len(jsonl(log.read_text())) == N_FRAMES
+    assert listing(tmp_path) == [".out.jsonl.tmp", "out.jsonl", "victim.txt"]
+
+
+def test_output_files_have_the_mode_of_a_new_file(
+    route: Path, folders: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The route, the log and JSON results (as the demo's results.json) are 0666 less the
+    umask, as open() makes them; a replaced file keeps its mode."""
+    from gisthoming.jsonio import write_json_atomic
+
+    previous = os.umask(0o022)
+    try:
+        ok(run_main(capsys, "repeat", route, folders[1], "--jsonl", tmp_path / "log.jsonl",
+                    "-q"))
+        write_json_atomic(tmp_path / "results.json", {"a": 1})
+        ok(run_main(capsys, "teach", folders[0], "-o", tmp_path / "r.route", "-q"))
+    finally:
+        os.umask(previous)
+    for name in ("log.jsonl", "results.json", "r.route"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644, name
+    (tmp_path / "results.json").chmod(0o600)
+    write_json_atomic(tmp_path / "results.json", {"a": 2})
+    assert stat.S_IMODE((tmp_path / "results.json").stat().st_mode) == 0o600
+
+
+def test_stale_temporary_files_go_with_the_next_write(tmp_path: Path) -> None:
+    from gisthoming.jsonio import write_json_atomic
+
+    old = time.time() - 600
+    stale = tmp_path / ".results.json.k3j4h5g6.tmp"
+    other = tmp_path / ".results.json.k3j4h5g6.tmp.bak"
+    for p in (stale, other):
+        p.write_text("{")
+        os.utime(p, (old, old))
+    write_json_atomic(tmp_path / "results.json", [1])
+    assert listing(tmp_path) == [other.name, "results.json"]
+
+
+@pytest.mark.skipif(not Path("/sys").is_dir(), reason="needs a folder nobody can write")
+def test_unwritable_output_folder_names_the_target_and_its_folder(
+    folders: tuple[Path, Path], capsys: pytest.CaptureFixture[str], route: Path
+) -> None:
+    """The error names the output and its folder, never the temporary file."""
+    if os.geteuid() != 0:
+        pytest.skip("as another user the folder check refuses it earlier (also one line)")
+    target = Path("/sys/r.route")
+    line = assert_user_error(run_main(capsys, "teach", folders[0], "-o", target, "-q"))
+    assert line == (f"{ERROR_PREFIX} cannot write route file {target}: cannot create a file in "
+                    "folder /sys (Permission denied)")
+    line = assert_user_error(run_main(capsys, "repeat", route, folders[1], "--jsonl",
+                                      "/sys/log.jsonl", "-q"))
+    assert line == (f"{ERROR_PREFIX} cannot write /sys/log.jsonl: cannot create a file in folder "
+                    "/sys (Permission denied)")
+
+
+@pytest.mark.parametrize(
+    ("config", "mentions"),
+    [
+        ('{"repeat": {"window_ahead": Infinity}}', "repeat.window_ahead must be an integer"),
+        ('{"repeat": {"window_ahead": 1e999}}', "repeat.window_ahead must be an integer"),
+        ('{"control": {"gain": 1' + "0" * 400 + "}}", "control.gain must be a finite number"),
+        ('{"repeat": {"align_px": 100000000000000000000}}', "repeat.align_px must be in"),
+    ],
+)
+def test_repeat_config_with_infinite_or_huge_numbers(
+    config: str, mentions: str, route: Path, folders: tuple[Path, Path], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    path = tmp_path / "cfg.json"
+    path.write_text(config)
+    assert_user_error(run_main(capsys, "repeat", route, folders[1], "--config", path, "-q"),
+                      mentions=mentions)
+
+
+def test_teach_refuses_repeated_path_offsets(folders: tuple[Path, Path], tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "r.route"
+    assert_user_error(run_main(capsys, "teach", folders[0], "-o", out, "--paths", "0,0"),
+                      mentions="teach.path_offsets must not repeat an offset")
+    assert listing(tmp_path) == []
+
+
+INTERRUPT_AT = r"""
+import os, signal, sys
+from gisthoming import cli
+where = sys.argv[1]
+if where == "parser":  # Ctrl-C while the parser imports the commands' modules
+    real = cli.build_parser
+    def build_parser():
+        os.kill(os.getpid(), signal.SIGINT)
+        return real()
+    cli.build_parser = build_parser
+else:  # Ctrl-C while a command imports the library
+    class Interrupt:
+        def find_spec(self, name, path=None, target=None):
+            if name == "gisthoming.teach":
+                os.kill(os.getpid(), signal.SIGINT)
+            return None
+    sys.meta_path.insert(0, Interrupt())
+sys.exit(cli.main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.parametrize("where", ["parser", "import"])
+def test_ctrl_c_while_starting_up(where: str, folders: tuple[Path, Path], tmp_path: Path
+                                  ) -> None:
+    done = subprocess.run([sys.executable, "-c", INTERRUPT_AT, where, "teach", str(folders[0]),
+                           "-o", str(tmp_path / "r.route"), "-q"],
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode == 130, done.stderr
+    assert done.stderr == "gisthoming: interrupted\n"
+    assert done.stdout == "" and listing(tmp_path) == []

@@ -282,3 +282,64 @@ def dataclasses_replace(obj, **changes):  # type: ignore[no-untyped-def]
     import dataclasses
 
     return dataclasses.replace(obj, **changes)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("image.width", 4097),
+        ("image.height", 20_000),
+        ("image.width", 10**400),
+        ("gist.boundary", 129),
+        ("gist.boundary", 10**30),
+        ("gist.orientations", (8,) * 9),
+        ("gist.orientations", (33, 8)),
+        ("gist.grid", (65, 4)),
+        ("teach.n_components", 33),
+        ("teach.path_offsets", tuple(range(-8, 9))),
+        ("teach.path_offsets", (0, 0)),
+        ("teach.path_offsets", (-75, 0, 75, 0)),
+        ("repeat.window_ahead", 1001),
+        ("repeat.window_behind", 10**20),
+        ("repeat.align_px", 4097),
+        ("repeat.finish_segments", 100_001),
+        ("control.gain", 10**400),
+    ],
+)
+def test_validate_rejects_values_above_the_limits(key: str, value: Any) -> None:
+    """Upper bounds keep what a configuration (or a route file's) makes gisthoming allocate
+    bounded; the message names the option (and stays short for a number of 400 digits)."""
+    with pytest.raises(ConfigError) as info:
+        Config().replace(**{key: value})
+    message = str(info.value)
+    assert key in message and len(message) < 200, message
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"image.width": 2048, "image.height": 1024}, "at most 1048576 pixels"),
+        ({"image.width": 1024, "image.height": 1024, "gist.orientations": (8, 8, 8, 8)},
+         r"filter pixels per frame, more than 33554432 \(fast mode\)"),
+        ({"image.width": 1000, "image.height": 1000, "gist.mode": "exact"},
+         r"filter pixels per frame, more than 16777216 \(exact mode\)"),
+        ({"gist.orientations": (32,) * 8, "gist.grid": (8, 8)},
+         "descriptors of 16384 floats|filter pixels"),
+        ({"gist.grid": (64, 64)}, "descriptors of 81920 floats, more than 16384"),
+        ({"teach.heading_columns": 300, "gist.grid": (6, 20)},
+         "heading templates of 120000 floats"),
+    ],
+)
+def test_validate_bounds_what_options_cost_together(changes: dict[str, Any], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        Config().replace(**changes)
+
+
+def test_the_limits_leave_room() -> None:
+    """Larger settings than the defaults, within the limits, are accepted."""
+    Config().replace(**{"image.width": 1280, "image.height": 400, "gist.boundary": 32,
+                        "gist.orientations": (8, 8, 8, 8), "teach.window": (640, 400),
+                        "teach.path_offsets": (-300, -150, 0, 150, 300),
+                        "teach.n_components": 8, "teach.heading_columns": 64})
+    Config().replace(**{"image.width": 1024, "image.height": 1024})
+    Config().replace(**{"image.width": 1024, "image.height": 768, "gist.mode": "exact"})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import cv2
@@ -124,6 +125,17 @@ def test_camera_only_teaches_without_motion(world: tuple[Path, Path], tmp_path: 
         (["--world", "W", "--route", "R", "--hfov", "0"], "hfov"),
         (["--world", "W", "--route", "R", "--repeat-lighting", "morning"], "built-in scenarios"),
         (["outdoor", "--repeat-lighting", "midnight"], "unknown lighting 'midnight'"),
+        (["hallway", "--length", "0"], "--length must be a number of metres >= 1, got 0"),
+        (["hallway", "--length", "-2"], "--length must be a number of metres >= 1, got -2"),
+        (["hallway", "--length", "0.05"], "--length must be a number of metres >= 1, got 0.05"),
+        (["hallway", "--length", "nan"], "--length must be a number of metres >= 1, got nan"),
+        (["--world", "W", "--route", "R", "--length", "inf"], "--length must be"),
+        (["hallway", "--yaw", "500"], "--yaw must be in 0..180 degrees, got 500"),
+        (["hallway", "--yaw", "-1"], "--yaw must be in 0..180 degrees"),
+        (["hallway", "--lateral", "inf"], "--lateral must be a number of metres >= 0"),
+        (["hallway", "--seed", "-1"], "--seed must be >= 0, got -1"),
+        (["hallway", "--paths", "0,0"], "teach.path_offsets must not repeat an offset"),
+        (["hallway", "--paths", "75,-75,75"], "got 75 more than once"),
     ],
 )
 def test_bad_input_is_one_line(world: tuple[Path, Path], extra: list[str], message: str,
@@ -133,7 +145,9 @@ def test_bad_input_is_one_line(world: tuple[Path, Path], extra: list[str], messa
     monkeypatch.chdir(tmp_path)
     argv = ["simulate"] + [str(xml) if a == "W" else str(route) if a == "R" else a
                            for a in extra]
+    start = time.perf_counter()
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("gisthoming: error:") and message in err
     assert len(err.strip().splitlines()) == 1
+    assert time.perf_counter() - start < 5  # refused before teaching anything

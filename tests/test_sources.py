@@ -1,13 +1,17 @@
 from __future__ import annotations
 
 import itertools
+import struct
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 import pytest
 
+from crafted import measured_call
 from gisthoming import sources
 from gisthoming.errors import FrameError, GisthomingError, SourceError
 from gisthoming.sources import (
@@ -318,3 +322,155 @@ def test_context_manager_closes() -> None:
         list(source)
     source.close()  # idempotent
     assert repr(source) == "<ListSource: list x>"
+
+
+# --- images from disk: sized from their headers, truncated files refused -----------------------
+
+
+def png_of_zeros(width: int, height: int) -> bytes:
+    """A valid grey PNG of zeros, streamed (a 20000 x 20000 one is 1.7 MB)."""
+    c = zlib.compressobj(1)
+    chunk, left, parts = bytes(2**22), (width + 1) * height, []
+    while left:
+        n = min(left, len(chunk))
+        parts.append(c.compress(memoryview(chunk)[:n]))
+        left -= n
+    parts.append(c.flush())
+
+    def chunk_of(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(
+            ">I", zlib.crc32(kind + data))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk_of(b"IHDR", ihdr) + chunk_of(b"IDAT", b"".join(parts))
+            + chunk_of(b"IEND", b""))
+
+
+def textured(h: int = 60, w: int = 80) -> np.ndarray:
+    rng = np.random.default_rng(3)
+    return cv2.GaussianBlur((rng.random((h, w, 3)) * 255).astype(np.uint8), (5, 5), 2)
+
+
+def test_a_huge_png_is_refused_before_decoding(tmp_path: Path) -> None:
+    """20000 x 20000 pixels in 1.7 MB: refused from its header, in bounded memory and time."""
+    path = tmp_path / "huge.png"
+    path.write_bytes(png_of_zeros(20_000, 20_000))
+    assert path.stat().st_size < 2 * 2**20
+    result = measured_call("gisthoming.sources.read_image", path)
+    assert result["error"] == "SourceError", result
+    assert result["message"] == (
+        f"cannot read image {path} (20000x20000 pixels; images of at most 33554432 pixels "
+        "are read, e.g. 7680x4320)")
+    assert result["peak_mb"] < 200 and result["seconds"] < 1, result
+    with pytest.raises(SourceError, match="20000x20000 pixels"):
+        list(ImageFolder(tmp_path))
+
+
+def test_an_image_past_opencvs_own_limit_is_a_source_error(tmp_path: Path) -> None:
+    """A header of 2^31 pixels (above OpenCV's limit, whose cv2.error escaped) is refused."""
+    path = tmp_path / "big.png"
+    path.write_bytes(png_of_zeros(16, 16).replace(
+        struct.pack(">II", 16, 16), struct.pack(">II", 65536, 32768), 1))
+    with pytest.raises(SourceError, match="65536x32768 pixels"):
+        sources.read_image(path)
+
+
+def test_a_decoder_error_is_a_source_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                           ) -> None:
+    path = write(tmp_path / "a.png", grey(9))
+
+    def fails(*args: Any) -> None:
+        raise cv2.error("OpenCV(5.0) imgcodecs: out of memory")
+
+    monkeypatch.setattr(sources.cv2, "imdecode", fails)
+    with pytest.raises(SourceError, match=r"cannot read image .*a\.png \(corrupt or not an"):
+        sources.read_image(path)
+
+
+@pytest.mark.parametrize("ext", [".png", ".jpg", ".bmp", ".webp"])
+@pytest.mark.parametrize("keep", [0.5, 0.98])
+def test_truncated_images_are_refused(tmp_path: Path, ext: str, keep: float) -> None:
+    _, buf = cv2.imencode(ext, textured())
+    data = buf.tobytes()
+    path = tmp_path / f"cut{ext}"
+    path.write_bytes(data[: int(len(data) * keep)])
+    with pytest.raises(SourceError, match=r"\(truncated: the .* file ends before its image does\)"):
+        sources.read_image(path)
+
+
+def test_truncated_jpeg_is_refused_though_opencv_reads_it(tmp_path: Path) -> None:
+    """OpenCV's imread gives an image (libjpeg only warns); the frame source refuses it."""
+    _, buf = cv2.imencode(".jpg", textured(240, 320))
+    path = tmp_path / "cut.jpg"
+    path.write_bytes(buf.tobytes()[:-2000])
+    assert cv2.imread(str(path)) is not None
+    with pytest.raises(SourceError, match="truncated"):
+        list(ImageFolder(tmp_path))
+
+
+def test_jpeg_with_a_thumbnail_and_trailing_data(tmp_path: Path) -> None:
+    """The end marker of an embedded thumbnail (before the scan) does not count; data after
+    the image's own end marker (as phones append) is fine."""
+    _, thumb = cv2.imencode(".jpg", textured(16, 16))
+    _, main = cv2.imencode(".jpg", textured())
+    app1 = b"Exif\x00\x00" + thumb.tobytes()
+    data = main.tobytes()
+    data = data[:2] + b"\xff\xe1" + struct.pack(">H", len(app1) + 2) + app1 + data[2:]
+    (tmp_path / "whole.jpg").write_bytes(data + b"trailing video data \xff\xd8")
+    assert sources.read_image(tmp_path / "whole.jpg").shape == (60, 80, 3)
+    (tmp_path / "cut.jpg").write_bytes(data[:-500])
+    with pytest.raises(SourceError, match="truncated"):
+        sources.read_image(tmp_path / "cut.jpg")
+
+
+@pytest.mark.parametrize(
+    ("ext", "image"),
+    [(".png", textured()), (".png", grey(3)), (".png", np.full((H, W), 999, np.uint16)),
+     (".jpg", textured()), (".bmp", textured()), (".bmp", grey(5)), (".tif", textured()),
+     (".tiff", np.full((H, W, 3), 999, np.uint16)), (".webp", textured()),
+     (".ppm", textured()), (".pgm", grey(7)), (".pbm", grey(255)), (".pam", textured())],
+)
+def test_every_format_is_sized_from_its_header(tmp_path: Path, ext: str, image: np.ndarray
+                                               ) -> None:
+    path = write(tmp_path / f"x{ext}", image)
+    assert sources._image_size(path.read_bytes()) == (image.shape[1], image.shape[0])
+    assert sources.read_image(path).shape[:2] == image.shape[:2]
+
+
+def test_lossless_webp_is_sized_from_its_header(tmp_path: Path) -> None:
+    _, buf = cv2.imencode(".webp", textured(), [cv2.IMWRITE_WEBP_QUALITY, 101])
+    assert buf.tobytes()[12:16] == b"VP8L"
+    assert sources._image_size(buf.tobytes()) == (80, 60)
+
+
+@pytest.mark.parametrize(
+    ("content", "reason"),
+    [
+        (b"GIF89a" + bytes(100), "not a PNG, JPEG, BMP, TIFF, WebP or PNM image"),
+        (b"\x89PNG\r\n\x1a\n" + bytes(30), "corrupt or not an image"),
+        (b"II*\x00\xff\xff\xff\x00", "corrupt or not an image"),
+        (b"P6\n# only a comment\n", "corrupt or not an image"),
+        (b"", "not a PNG, JPEG, BMP, TIFF, WebP or PNM image"),
+    ],
+)
+def test_foreign_or_broken_headers(tmp_path: Path, content: bytes, reason: str) -> None:
+    path = tmp_path / "x.png"
+    path.write_bytes(content)
+    with pytest.raises(SourceError) as err:
+        sources.read_image(path)
+    assert str(err.value) == f"cannot read image {path} ({reason})"
+
+
+def test_too_large_a_file_is_refused_before_reading(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    path = write(tmp_path / "a.png", textured())
+    monkeypatch.setattr(sources, "MAX_IMAGE_FILE_BYTES", 100)
+    with pytest.raises(SourceError, match=r"a file of \d+ bytes; images of at most 100 bytes"):
+        sources.read_image(path)
+
+
+def test_the_largest_image_is_read(tmp_path: Path) -> None:
+    """The limit leaves room: 8K UHD (7680 x 4320) is read."""
+    path = tmp_path / "8k.png"
+    path.write_bytes(png_of_zeros(7680, 4320))
+    assert sources.read_image(path).shape == (4320, 7680)

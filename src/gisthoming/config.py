@@ -44,8 +44,9 @@ MAX_IMAGE_SIDE = 4096
 #: Most pixels of the working image (width x height).
 MAX_WORKING_PIXELS = 2**20
 #: Most filter pixels a gist may compute per frame: n_filters x the padded working image
-#: (width + 2 boundary) x (height + 2 boundary); 2.7 million with the defaults.
-MAX_FILTER_PIXELS = 2**24
+#: (width + 2 boundary) x (height + 2 boundary); 2.7 million with the defaults. Half of it in
+#: exact mode, whose full-resolution responses take more memory per pixel.
+MAX_FILTER_PIXELS = 2**25
 #: Longest gist descriptor (n_filters x grid cells; 480 with the defaults).
 MAX_DESCRIPTOR = 2**14
 #: Longest heading template (n_filters x heading_columns x grid rows; 1600 with the defaults).
@@ -582,11 +583,13 @@ def _check_sizes(cfg: Config) -> None:
     g, image = cfg.gist, cfg.image
     b = int(g.boundary)
     padded = (image.width + 2 * b) * (image.height + 2 * b)
-    if g.n_filters * padded > MAX_FILTER_PIXELS:
+    most = MAX_FILTER_PIXELS if g.mode == "fast" else MAX_FILTER_PIXELS // 2
+    if g.n_filters * padded > most:
         raise ConfigError(
             f"gist: {g.n_filters} filters on a {image.width}x{image.height} working image "
             f"(boundary {b}) compute {g.n_filters * padded} filter pixels per frame, more than "
-            f"{MAX_FILTER_PIXELS}: use a smaller image.width/height or fewer gist.orientations"
+            f"{most} ({g.mode} mode): use a smaller image.width/height or fewer "
+            "gist.orientations"
         )
     if g.size > MAX_DESCRIPTOR:
         raise ConfigError(

@@ -55,7 +55,7 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--seed", type=int, default=0,
                    help="seed of the worlds, noise and start offsets (default 0)")
     s.add_argument("--length", type=float, metavar="M",
-                   help=f"use only the first M metres of the route (at least {MIN_LENGTH_M:g})")
+                   help="use only the first M metres of the route")
     s.add_argument("--teach-lighting", metavar="NAME",
                    help="lighting of the teach run (outdoor: afternoon; indoor: indoor)")
     s.add_argument("--repeat-lighting", metavar="NAME",
@@ -85,7 +85,7 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--lateral", type=float, default=0.3, metavar="M",
                    help="largest sideways start offset in m (default 0.3)")
     s.add_argument("--yaw", type=float, default=10.0, metavar="DEG",
-                   help="largest start yaw offset in degrees, 0 to 180 (default 10)")
+                   help="largest start yaw offset in degrees (default 10)")
     s.add_argument("--noise", type=float, default=0.05,
                    help="wheel speed noise, relative (default 0.05)")
     s.add_argument("--slip", type=float, default=0.03,

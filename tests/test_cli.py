@@ -15,10 +15,12 @@ import json
 import math
 import os
 import stat
+import struct
 import subprocess
 import sys
 import time
 import zipfile
+import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -1015,6 +1017,15 @@ def crafted_routes(route: Path, tmp_path_factory: pytest.TempPathFactory) -> dic
 HEADER = "gisthoming-route.json"
 
 
+@pytest.fixture(scope="module")
+def startup_seconds(folders: tuple[Path, Path], tmp_path_factory: pytest.TempPathFactory
+                    ) -> dict[str, float]:
+    """How long ``info`` and ``repeat`` take to refuse a missing route: their start-up."""
+    missing = tmp_path_factory.mktemp("startup") / "missing.route"
+    return {command: measured_cli(*args)["seconds"] for command, args in (
+        ("info", ["info", missing]), ("repeat", ["repeat", missing, folders[1], "-q"]))}
+
+
 @pytest.mark.parametrize("command", ["info", "repeat"])
 @pytest.mark.parametrize(
     ("case", "mentions"),
@@ -1029,8 +1040,10 @@ HEADER = "gisthoming-route.json"
 )
 def test_crafted_route_files_are_refused_in_bounded_memory_and_time(
     command: str, case: str, mentions: str, crafted_routes: dict[str, Path],
-    folders: tuple[Path, Path], tmp_path: Path,
+    folders: tuple[Path, Path], tmp_path: Path, startup_seconds: dict[str, float],
 ) -> None:  # fmt: skip
+    """One line, exit status 2, under 500 MB, and within a second of the command's start-up
+    (importing what ``repeat`` needs takes a second or two of its own on a busy machine)."""
     path = crafted_routes[case]
     log = tmp_path / "out.jsonl"
     args = ["info", path] if command == "info" else ["repeat", path, folders[1], "--jsonl", log]
@@ -1041,7 +1054,8 @@ def test_crafted_route_files_are_refused_in_bounded_memory_and_time(
         mentions = mentions.partition("{}")[2]
     line = assert_user_error(done, mentions=mentions)
     assert str(path) in line
-    assert result["peak_mb"] < 500 and result["seconds"] < 2, result
+    assert result["peak_mb"] < 500, result
+    assert result["seconds"] < startup_seconds[command] + 1, (result, startup_seconds)
     assert listing(tmp_path) == []
 
 
@@ -1194,3 +1208,37 @@ def test_ctrl_c_while_starting_up(where: str, folders: tuple[Path, Path], tmp_pa
     assert done.returncode == 130, done.stderr
     assert done.stderr == "gisthoming: interrupted\n"
     assert done.stdout == "" and listing(tmp_path) == []
+
+
+@pytest.mark.parametrize("case", ["huge", "truncated"])
+def test_teach_refuses_a_huge_or_truncated_image_in_one_line(
+    case: str, folders: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """A 20000 x 20000 PNG of 1.7 MB (decoded in full it took 3.3 GB), a truncated JPEG (that
+    OpenCV reads with a warning): one line, exit status 2, in bounded memory, no route."""
+    source = tmp_path / "frames"
+    source.mkdir()
+    for p in sorted(folders[1].iterdir())[:3]:
+        (source / p.name).write_bytes(p.read_bytes())
+    if case == "huge":
+        c = zlib.compressobj(1)
+        data = b"".join(c.compress(bytes(20_001 * 500)) for _ in range(40)) + c.flush()
+
+        def chunk(kind: bytes, body: bytes) -> bytes:
+            return (struct.pack(">I", len(body)) + kind + body
+                    + struct.pack(">I", zlib.crc32(kind + body)))
+
+        bad = source / "frame_1.png"
+        bad.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(
+            ">IIBBBBB", 20_000, 20_000, 8, 0, 0, 0, 0)) + chunk(b"IDAT", data)
+            + chunk(b"IEND", b""))
+        mentions = "20000x20000 pixels"
+    else:
+        bad = source / "frame_1.jpg"
+        bad.write_bytes(bad.read_bytes()[:-300])
+        mentions = "truncated: the JPEG file ends before its image does"
+    result = measured_cli("teach", source, "-o", tmp_path / "r.route", "-q")
+    line = assert_user_error(subprocess.CompletedProcess([], result["status"], result["stdout"],
+                                                         result["stderr"]), mentions=mentions)
+    assert str(bad) in line and result["peak_mb"] < 500, result
+    assert not (tmp_path / "r.route").exists()

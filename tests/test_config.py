@@ -295,7 +295,7 @@ def dataclasses_replace(obj, **changes):  # type: ignore[no-untyped-def]
         ("gist.orientations", (8,) * 9),
         ("gist.orientations", (33, 8)),
         ("gist.grid", (65, 4)),
-        ("teach.n_components", 33),
+        ("teach.n_components", 65),
         ("teach.path_offsets", tuple(range(-8, 9))),
         ("teach.path_offsets", (0, 0)),
         ("teach.path_offsets", (-75, 0, 75, 0)),

@@ -674,12 +674,13 @@ def _arrays(
             raise _fail(path, f"corrupt: member {name}.npy is larger than its array")
         try:
             got_shape, fortran, got_dtype, offset = _npy(data)
-        except (ValueError, SyntaxError, TypeError, struct.error) as exc:
-            raise _fail(path, f"corrupt: array {name} has no valid .npy header ({exc})") from exc
+        except Exception as exc:  # numpy parses the header text with ast and tokenize
+            raise _fail(path, f"corrupt: array {name} has no valid .npy header "
+                        f"({str(exc)[:200] or type(exc).__name__})") from exc
         if got_dtype != want or got_shape != shape or fortran:
             raise _fail(
                 path,
-                f"corrupt: array {name} ({got_dtype.str}, shape {list(got_shape)}"
+                f"corrupt: array {name} ({got_dtype.str}, shape {str(list(got_shape))[:80]}"
                 f"{', Fortran order' if fortran else ''}) does not match the header "
                 f"({want.str}, shape {list(shape)})",
             )

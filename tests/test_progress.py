@@ -458,3 +458,31 @@ def test_non_finite_stamp_or_distance_is_refused_and_changes_nothing(
         rep.step(teach_run.frames[0], **kwargs)  # type: ignore[arg-type]
     np.testing.assert_array_equal(rep.belief.belief, before)
     assert rep.frame == 0
+
+
+def test_predict_is_the_same_in_chunks_and_bounded_over_a_wide_belief(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Moving a belief spread over many frames costs memory per chunk of source frames, not
+    per frame squared; the chunks give the same belief as one pass."""
+    import tracemalloc
+
+    from gisthoming import progress
+
+    rng = np.random.default_rng(4)
+    distance = np.cumsum(rng.uniform(0.0, 0.1, 3000))
+    whole = ProgressFilter(distance, 0.1, start=(0, 3000), rates=(0.9, 1.0, 1.1))
+    parts = ProgressFilter(distance, 0.1, start=(0, 3000), rates=(0.9, 1.0, 1.1))
+    whole.predict(0.4)
+    monkeypatch.setattr(progress, "PREDICT_CHUNK", 37)
+    parts.predict(0.4)
+    np.testing.assert_allclose(parts.joint, whole.joint, atol=1e-12)
+    monkeypatch.undo()
+    wide = pace_filter(30_000, 0.1, 1.25, 0.05)  # 11 paces
+    wide.reset((0, 30_000))
+    tracemalloc.start()
+    wide.predict(1.0)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 200e6, peak  # 11 x 30,000 x 30,000 float64 in one pass: 79 GB
+    assert wide.belief.sum() == pytest.approx(1.0)

@@ -36,6 +36,9 @@ FloatArray = NDArray[np.float64]
 #: Belief below this fraction of the total is not worth looking at (per tail).
 TAIL_MASS = 5e-4
 
+#: Source frames moved together by :meth:`ProgressFilter.predict` (bounds its memory).
+PREDICT_CHUNK = 512
+
 
 def taught_distance(
     timestamps: NDArray[np.floating], forward_speed: NDArray[np.floating]
@@ -185,19 +188,25 @@ class ProgressFilter:
         w = w[:, src]
         d = self.rates * travelled  # (R,)
         sigma = self.noise * np.abs(d) + self.floor  # (R,)
-        centre = self.distance[lo + src][None, :] + d[:, None]  # (R, K)
-        # Destination frames that can receive mass: within 6 sigma of any source.
-        reach = 6 * float(sigma.max())
-        a = int(np.searchsorted(self._edges, centre.min() - reach, side="right")) - 1
-        b = int(np.searchsorted(self._edges, centre.max() + reach, side="left"))
-        a, b = max(0, a), min(len(self), max(b, a + 1))
-        edges = self._edges[a : b + 1]
-        # Mass of source k landing in frame j: Phi((e_j+1 - c_k) / s) - Phi((e_j - c_k) / s).
-        z = edges[None, None, :] - centre[:, :, None]  # (R, K, J + 1)
         safe = np.where(sigma > 0, sigma, 1.0)[:, None, None]
-        cdf = np.where(sigma[:, None, None] > 0, ndtr(z / safe), (z > 0).astype(np.float64))
-        self.joint[:] = 0.0
-        self.joint[:, a:b] = np.einsum("rk,rkj->rj", w, np.diff(cdf, axis=2))
+        # Destination frames that can receive mass: within 6 sigma of a source. Sources are
+        # taken PREDICT_CHUNK at a time, so that memory stays bounded however wide the belief
+        # is (e.g. spread evenly over long segments).
+        reach = 6 * float(sigma.max())
+        moved = np.zeros_like(self.joint)
+        for first in range(0, src.size, PREDICT_CHUNK):
+            chunk = src[first : first + PREDICT_CHUNK]
+            centre = self.distance[lo + chunk][None, :] + d[:, None]  # (R, K)
+            a = int(np.searchsorted(self._edges, centre.min() - reach, side="right")) - 1
+            b = int(np.searchsorted(self._edges, centre.max() + reach, side="left"))
+            a, b = max(0, a), min(len(self), max(b, a + 1))
+            edges = self._edges[a : b + 1]
+            # Mass of source k landing in frame j: Phi((e_j+1 - c_k) / s) - Phi((e_j - c_k) / s).
+            z = edges[None, None, :] - centre[:, :, None]  # (R, K, J + 1)
+            cdf = np.where(sigma[:, None, None] > 0, ndtr(z / safe), (z > 0).astype(np.float64))
+            moved[:, a:b] += np.einsum("rk,rkj->rj", w[:, first : first + PREDICT_CHUNK],
+                                       np.diff(cdf, axis=2))
+        self.joint[:] = moved
         self._normalize()
 
     def update(self, log_likelihood: NDArray[np.floating], first: int) -> None:

@@ -222,8 +222,8 @@ class TeachConfig:
                 )
         if not 0.0 < self.threshold_rad < math.pi / 2:
             raise ConfigError(f"teach.threshold_rad must be in (0, pi/2), got {self.threshold_rad}")
-        if not 0 <= self.n_components <= 32:
-            raise ConfigError(f"teach.n_components must be in 0..32, got {self.n_components}")
+        if not 0 <= self.n_components <= 64:  # the thesis compares k = 2, 10 and 50
+            raise ConfigError(f"teach.n_components must be in 0..64, got {self.n_components}")
         if self.storage not in ("float32", "float16", "q8"):
             raise ConfigError(
                 f"teach.storage must be float32, float16 or q8, got {self.storage!r}"

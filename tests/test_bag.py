@@ -447,3 +447,67 @@ def test_yuv422_and_compressed_errors() -> None:
     assert np.abs(decode_raw(1, 2, "yuv422_yuy2", 4, yuyv.tobytes()).astype(int) - 98).max() <= 1
     with pytest.raises(SourceError, match="cannot decode 'jpeg'"):
         decode_compressed("jpeg", b"not a jpeg")
+
+
+# --- malformed messages ----------------------------------------------------------------------
+
+
+def _bad_image(t_ns: int, **fields: Any) -> Msg:
+    base = {"height": 2, "width": 2, "encoding": "mono8", "is_bigendian": 0, "step": 2,
+            "data": bytes(4), "stamp_ns": t_ns}  # fmt: skip
+    return Msg("/camera/image_raw", "sensor_msgs/msg/Image", t_ns, {**base, **fields})
+
+
+BAD_IMAGES = {  # what a tester sent -> what the skip says
+    "yuv422 of odd width": ({"width": 3, "encoding": "yuv422", "step": 6, "data": bytes(12)},
+                            "needs an even width"),
+    "a step of 2^31 with one row": ({"height": 1, "width": 4, "step": 2**31, "data": bytes(4)},
+                                    "step 2147483648"),
+    "data shorter than the rows": ({"height": 100, "width": 100, "step": 100},
+                                   "4 bytes of data"),
+    "float depth": ({"encoding": "32FC1", "step": 8, "data": bytes(16)},
+                    "unsupported image encoding"),
+}
+
+
+def test_malformed_messages_are_skipped_and_teach_and_repeat_go_on(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture,
+) -> None:
+    frames = synthetic_runs[0].frames
+    good = image_msgs(frames)
+    bad = [_bad_image(good[0].t_ns - DT // 2 + 5 * k * DT, **fields)
+           for k, (fields, _) in enumerate(BAD_IMAGES.values())]  # the first before any frame
+    bag = write_bag(tmp_path / "bad.bag", "ros1", sorted(good + bad, key=lambda m: m.t_ns))
+    with open_source(f"bag:{bag}") as source:
+        read = list(source)
+        assert isinstance(source, BagSource) and source.skipped == len(bad)
+        assert source.first_skipped is not None and "message 0 of" in source.first_skipped
+    assert len(read) == len(frames) and [f.index for f in read] == list(range(len(frames)))
+    assert all(np.array_equal(f.image, image) for f, image in zip(read, frames, strict=True))
+    warned = [r.getMessage() for r in caplog.records if r.name == "gisthoming.bag"]
+    assert len(warned) == len(bad)
+    for text, (_, why) in zip(warned, BAD_IMAGES.values(), strict=True):
+        assert text.startswith("skipped ") and why in text and "/camera/image_raw message" in text
+    route = tmp_path / "bad.route"
+    assert cli.main(["teach", f"bag:{bag}", "-o", str(route), "-q"]) == 0
+    out = capsys.readouterr().out
+    assert f"taught {len(frames)} frames" in out and "4 unreadable messages skipped" in out
+    assert load_route(route).n_frames == len(frames)
+    assert cli.main(["repeat", str(route), f"bag:{bag}", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert f"repeated {len(frames)} frames" in out and "4 unreadable messages skipped" in out
+
+
+@pytest.mark.parametrize("case", list(BAD_IMAGES))
+def test_a_topic_of_unreadable_messages_is_a_one_line_error(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    fields, why = BAD_IMAGES[case]
+    bag = write_bag(tmp_path / "bad.bag", "ros1",
+                    [_bad_image(T0 + k * DT, **fields) for k in range(3)])
+    line = _error(f"bag:{bag}", capsys)
+    assert not [r for r in caplog.records if r.name == "gisthoming.bag"]  # the error says it
+    assert "no readable image on /camera/image_raw" in line and "3 messages skipped" in line
+    assert why in line and "/camera/image_raw message 0 of" in line

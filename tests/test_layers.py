@@ -61,7 +61,6 @@ LAYERS: dict[str, int] = {
     "repeat": LIBRARY,
     "routefile": LIBRARY,
     "sources": LIBRARY,
-    "imagesize": LIBRARY,
     "imagemsg": LIBRARY,
     "loop": LIBRARY,
     "plotting": LIBRARY,

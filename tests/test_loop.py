@@ -4,13 +4,22 @@ from __future__ import annotations
 
 import io
 import json
+from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from gisthoming.config import SafetyConfig
-from gisthoming.errors import ConfigError
-from gisthoming.loop import Action, JsonLinesLog, LoopStep, RobotLoop, recorded_distance
+from gisthoming.errors import ConfigError, FrameError
+from gisthoming.loop import (
+    Action,
+    JsonLinesLog,
+    LoopStep,
+    RobotLoop,
+    recorded_distance,
+    structure,
+)
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
 from gisthoming.sources import Frame
@@ -82,8 +91,8 @@ def test_blank_and_lost_stop_the_robot_and_it_drives_on_after(
     assert lost.action is Action.LOST and (lost.command.linear, lost.command.angular) == (0, 0)
     again = loop.step(frames[3])
     assert again.action is Action.DRIVE and again.changed
-    assert loop.summary.actions == {"drive": 2, "finished": 0, "blank": 1, "lost": 1,
-                                    "stale": 0, "no_frame": 0}
+    assert loop.summary.actions == {"drive": 2, "finished": 0, "unusable": 0, "blank": 1,
+                                    "lost": 1, "stale": 0, "no_frame": 0}
 
 
 def test_a_lost_robot_is_not_moved_along_the_route(
@@ -169,3 +178,149 @@ def test_pace_at_the_limit_warns_once(route: Route,
 def test_safety_is_validated(route: Route) -> None:
     with pytest.raises(ConfigError, match="min_confidence"):
         RobotLoop(Repeater(route), SafetyConfig(min_confidence=2.0))
+
+
+# --- unusable frames -------------------------------------------------------------------------
+
+
+def _state(loop: RobotLoop) -> tuple[object, ...]:
+    rep = loop.repeater
+    belief = rep.belief
+    return (list(rep.segments), rep.finished, rep.frame, rep._last_speed,
+            None if belief is None else belief.belief.copy())
+
+
+def test_tiny_frames_are_unusable_and_leave_the_repeater_as_it_was(
+    moving_route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    """The 2x2-8x8 noise frames that once drove at confidence 0.33-0.60: zero, with a reason;
+    nothing in the Repeater moves, and the next real frame goes on from where it was."""
+    out = io.StringIO()
+    loop = RobotLoop(Repeater(moving_route), SafetyConfig(min_confidence=0.2),
+                     observers=[JsonLinesLog(out)])
+    frames = synthetic_runs[1].frames
+    for k in range(5):
+        assert loop.step(frames[k], stamp=0.1 * k).action is Action.DRIVE
+    before = _state(loop)
+    rng = np.random.default_rng(4)
+    for n in range(2, 9):
+        for shape in ((n, n), (n, n, 3)):
+            step = loop.step(rng.integers(0, 256, shape, dtype=np.uint8), stamp=0.5)
+            assert step.action is Action.UNUSABLE
+            assert (step.command.linear, step.command.angular) == (0.0, 0.0)
+            assert "far below the taught 320x240" in step.reason
+            assert step.result is not None and step.result.confidence == 0.0
+            assert step.result.frame == 5 and not step.result.blank
+    after = _state(loop)
+    assert after[:3] == before[:3] and np.array_equal(after[4], before[4])  # type: ignore[arg-type]
+    assert loop.summary.frames == 5 and loop.summary.actions["unusable"] == 14
+    assert loop.step(frames[5], stamp=0.5).action is Action.DRIVE
+    assert loop.repeater.frame == 6
+    records = [json.loads(line) for line in out.getvalue().splitlines()]
+    assert records[5]["action"] == "unusable" and "far below" in records[5]["reason"]
+    assert records[5]["linear_velocity"] == 0.0 and "reason" not in records[4]
+
+
+def test_frames_without_structure_are_unusable_whatever_their_size(
+    route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    """With the size rule off, small noise frames scaled up to the working size have too
+    little structure; real views and full-size noise have plenty; a constant frame is blank."""
+    loop = RobotLoop(Repeater(route), SafetyConfig(min_frame_fraction=0.0))
+    rng = np.random.default_rng(5)
+    for shape in ((2, 2), (8, 8, 3), (3, 8), (8, 5, 3)):
+        check = loop.check(rng.integers(0, 256, shape, dtype=np.uint8))
+        assert not check.usable and "too little structure" in check.reason
+        assert check.structure is not None and check.structure < 0.03
+    for image in synthetic_runs[1].frames:
+        check = loop.check(image)
+        assert check.usable and check.structure is not None and check.structure > 0.12
+    noise = loop.check(rng.integers(0, 256, (240, 320), dtype=np.uint8))
+    assert noise.usable and noise.structure is not None and noise.structure > 0.9
+    gradient = np.tile(np.linspace(0, 255, 320).astype(np.uint8), (240, 1))
+    assert not loop.check(gradient).usable
+    constant = loop.step(np.full((240, 320, 3), 90, np.uint8))
+    assert constant.action is Action.BLANK
+    assert loop.step(np.zeros((5, 5), np.uint8)).action is Action.BLANK  # constant: blank
+    with pytest.raises(FrameError):
+        loop.step(np.zeros((10, 10, 2), np.uint8))  # not an image: the caller decides
+
+
+def test_structure_is_contrast_invariant() -> None:
+    image = np.random.default_rng(6).random((200, 600)).astype(np.float32)
+    assert structure(image) == pytest.approx(structure(10 + 50 * image), rel=1e-4)
+    assert structure(np.full((200, 600), 7.0, np.float32)) == 0.0
+    flat = np.full((200, 600), 113.0, np.float32)
+    flat[0, 0] += 1e-3  # float rounding in a flat image is no structure
+    assert structure(flat) < 0.01
+
+
+def test_frames_stamped_in_the_future_are_stale(route: Route,
+                                                synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+                                                ) -> None:  # fmt: skip
+    loop = RobotLoop(Repeater(route), SafetyConfig(frame_timeout_s=0.5))
+    ahead = loop.step(synthetic_runs[1].frames[0], age_s=-3.0)
+    assert ahead.action is Action.STALE and "3.000 s in the future" in ahead.reason
+    assert loop.step(synthetic_runs[1].frames[0], age_s=-0.3).action is Action.DRIVE
+
+
+@pytest.mark.parametrize("field", ["min_frame_fraction", "min_structure"])
+def test_unusable_thresholds_are_validated(route: Route, field: str) -> None:
+    with pytest.raises(ConfigError, match=field):
+        RobotLoop(Repeater(route), SafetyConfig(**{field: 1.5}))
+
+
+def test_cli_repeat_sends_zero_on_unusable_frames(
+    route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from gisthoming import cli
+    from gisthoming.routefile import save_route
+
+    save_route(route, tmp_path / "r.route")
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k, image in enumerate(synthetic_runs[1].frames[:6]):
+        cv2.imwrite(str(folder / f"{k:02d}.png"), image)
+    noise = np.random.default_rng(7).integers(0, 256, (6, 8, 3), dtype=np.uint8)
+    cv2.imwrite(str(folder / "02a.png"), noise)
+    log = tmp_path / "run.jsonl"
+    assert cli.main(["repeat", str(tmp_path / "r.route"), str(folder), "--jsonl", str(log),
+                     "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "repeated 6 frames" in out and "1 unusable" in out
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    tiny = records[3]
+    assert tiny["name"] == "02a.png" and tiny["action"] == "unusable"
+    assert (tiny["linear_velocity"], tiny["angular_velocity"]) == (0.0, 0.0)
+    assert "far below the taught" in tiny["reason"]
+    assert [r["action"] for r in records].count("drive") == 6
+
+
+def test_the_simulator_stops_on_unusable_frames(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Closed loop: every fourth camera frame comes as 6x8 pixels; those steps send zero, the
+    Repeater does not see them, and the robot still reaches the goal on the others."""
+    pytest.importorskip("mujoco")
+    from gisthoming.sim import runs
+    from gisthoming.sim.engine import Simulator
+    from gisthoming.sim.experiment import builtin_scenes
+
+    scene, _ = builtin_scenes("hallway", length_m=1.5)
+    seen = Collect()
+    with Simulator(scene) as sim:
+        taught = runs.teach_run(sim, seed=0)
+        look, calls = runs._look, [0]
+
+        def tiny_every_fourth(*args: object) -> tuple[np.ndarray, bool]:
+            image, hit = look(*args)  # type: ignore[arg-type]
+            calls[0] += 1
+            return (image[::80, ::80] if calls[0] % 4 == 0 else image), hit
+
+        monkeypatch.setattr(runs, "_look", tiny_every_fourth)
+        trial = runs.repeat_trial(sim, taught, index=0, seed=0, observers=[seen])
+    assert trial.actions["unusable"] >= 5 and trial.score.success, trial.score.reason
+    unusable = [s for s in seen.steps if s.action is Action.UNUSABLE]
+    assert all((s.command.linear, s.command.angular) == (0.0, 0.0) for s in unusable)
+    assert all("far below the taught 640x480" in s.reason for s in unusable)
+    frames = [s.result.frame for s in seen.steps if s.action is not Action.UNUSABLE]
+    assert frames == list(range(len(frames)))  # the Repeater saw only the usable frames

@@ -287,10 +287,131 @@ def test_stale_frames_are_dropped(
     image = synthetic_runs[0].frames[0]
     h.pub.publish(h.image_msg(image, age=2.0))
     wait_for(lambda: h.node.dropped == 1, what="the stale frame to be dropped")
-    assert h.status == []
+    stale = wait_for(lambda: h.status and h.status[-1], what="the stale frame's status")
+    assert stale["action"] == "stale" and "s old" in stale["reason"]
+    assert (stale["linear"], stale["angular"], stale["dropped"]) == (0.0, 0.0, 1)
     assert h.node.loop.summary.actions["stale"] == 1 and h.node.loop.summary.frames == 0
     fresh = h.send(image)
     assert fresh["dropped"] == 1 and fresh["frame"] == 0
+
+
+def publish_and_wait(h: Harness, msg: Any, action: str) -> dict[str, Any]:
+    """Publish ``msg`` (again if lost in transport); the node's status of that action."""
+    for _ in range(3):
+        count = len(h.status)
+        h.pub.publish(msg)
+        try:
+            return wait_for(lambda n=count: next(
+                (x for x in h.status[n:] if x.get("action") == action), None),
+                timeout=WAIT / 3, what=f"a {action} status")
+        except AssertionError:
+            continue
+    raise AssertionError(f"the node never answered with {action}")
+
+
+def raw_msg(h: Harness, **fields: Any) -> Image:
+    """An Image with these fields, stamped now."""
+    msg = Image(**fields)
+    msg.header.stamp = h.peer.get_clock().now().to_msg()
+    return msg
+
+
+def test_bad_messages_are_skipped_and_the_node_goes_on(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    """A stamp that is no time, yuv422 of odd width, a step of 2^31 with one row, a stamp far
+    in the future: each is logged, counted and skipped (or dropped), and good frames after
+    them drive as before."""
+    h = harness(repeat_params(route_file, **{"safety.frame_timeout_s": 1.0}))
+    frames = synthetic_runs[0].frames
+    assert h.send(frames[0])["action"] == "drive"
+    negative = h.image_msg(frames[1])
+    negative.header.stamp.sec = -5
+    bad = [
+        (negative, "header stamp sec=-5"),
+        (raw_msg(h, height=2, width=3, encoding="yuv422", step=6, data=bytes(12)),
+         "needs an even width"),
+        (raw_msg(h, height=1, width=4, encoding="mono8", step=2**31, data=bytes(4)),
+         "step 2147483648"),
+        (raw_msg(h, height=2**20, width=2**20, encoding="bgr8", step=3 * 2**20, data=bytes(9)),
+         "larger than"),
+        (raw_msg(h, height=4, width=4, encoding="32FC1", step=16, data=bytes(64)),
+         "unsupported image encoding"),
+    ]
+    for n, (msg, why) in enumerate(bad, 1):
+        t0 = time.monotonic()
+        status = publish_and_wait(h, msg, "skipped")
+        assert time.monotonic() - t0 < 2.0
+        assert why in status["reason"] and why in status["skip_reason"]
+        assert status["skipped"] == n and h.node.skipped == n
+    future = publish_and_wait(h, h.image_msg(frames[1], age=-10.0), "stale")
+    assert "in the future" in future["reason"] and future["dropped"] == 1
+    after = h.send(frames[1])
+    assert after["action"] == "drive" and after["frame"] == 1  # none of them reached the loop
+    assert after["skipped"] == len(bad) and "unsupported" in after["skip_reason"]
+    assert after["dropped"] == 1 and after["linear"] > 0
+
+
+def test_unusable_frames_stop_the_robot(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file))
+    frames = synthetic_runs[0].frames
+    assert h.send(frames[0])["action"] == "drive"
+    noise = np.random.default_rng(3).integers(0, 256, (6, 6, 3), dtype=np.uint8)
+    t = time.monotonic()
+    tiny = h.send(noise)
+    assert tiny["action"] == "unusable" and "far below the taught" in tiny["reason"]
+    assert (tiny["linear"], tiny["angular"], tiny["confidence"]) == (0.0, 0.0, 0.0)
+    assert tiny["frame"] == 1 and not tiny["lost"] and not tiny["blank"]
+    assert h.twist_after(t)[1:] == (0.0, 0.0)
+    again = h.send(frames[1])
+    assert again["action"] == "drive" and again["frame"] == 1  # the Repeater did not see it
+
+
+def test_a_huge_compressed_image_is_skipped(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    """400 KB of PNG that declares 20000x20000 pixels is refused by its header."""
+    h = harness(repeat_params(route_file, image_transport="compressed"), transport="compressed")
+    frames = synthetic_runs[0].frames
+    assert h.send(frames[0])["action"] == "drive"
+    huge = cv2.imencode(".png", np.zeros((20000, 20000), np.uint8))[1].tobytes()
+    msg = CompressedImage(format="png", data=huge)
+    msg.header.stamp = h.peer.get_clock().now().to_msg()
+    t0 = time.monotonic()
+    status = publish_and_wait(h, msg, "skipped")
+    assert time.monotonic() - t0 < 2.0
+    assert "20000x20000" in status["reason"] and status["skipped"] == 1
+    garbage = CompressedImage(format="jpeg", data=b"\xff\xd8\xff\xc0 not a jpeg")
+    garbage.header.stamp = h.peer.get_clock().now().to_msg()
+    assert publish_and_wait(h, garbage, "skipped")["skipped"] == 2
+    after = h.send(frames[1])
+    assert after["action"] == "drive" and after["skipped"] == 2
+
+
+def test_only_bad_messages_stop_the_robot(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    """Skipped messages are no fresh image: the watchdog stops the robot after the timeout."""
+    timeout = 0.3
+    h = harness(repeat_params(route_file, **{"safety.frame_timeout_s": timeout}))
+    t_frame = time.monotonic()
+    h.send(synthetic_runs[0].frames[0])
+    moving = h.twist_after(t_frame)
+    assert moving[1] > 0
+    bad = raw_msg(h, height=2, width=3, encoding="yuv422", step=6, data=bytes(12))
+    end = time.monotonic() + 3 * timeout
+    while time.monotonic() < end:
+        h.pub.publish(bad)
+        time.sleep(0.03)
+    assert h.node.skipped > 5
+    stop = next((x for x in h.twists if x[0] > moving[0] and x[1:] == (0, 0)), None)
+    assert stop is not None and timeout * 0.9 <= stop[0] - t_frame < timeout + 1.0
 
 
 def test_only_the_newest_queued_frame_is_processed(
@@ -300,13 +421,13 @@ def test_only_the_newest_queued_frame_is_processed(
     h = harness(repeat_params(route_file))
     repeater = h.node.repeater
     assert repeater is not None
-    step = repeater.step
+    step = repeater.step_maps
 
-    def slow_step(image: np.ndarray, **kwargs: Any) -> Any:
+    def slow_step(*args: Any, **kwargs: Any) -> Any:
         time.sleep(0.1)  # a slow computer: frames queue while one is processed
-        return step(image, **kwargs)
+        return step(*args, **kwargs)
 
-    monkeypatch.setattr(repeater, "step", slow_step)
+    monkeypatch.setattr(repeater, "step_maps", slow_step)
     msgs = [h.image_msg(image) for image in synthetic_runs[0].frames[:10]]
     for msg in msgs:
         h.pub.publish(msg)

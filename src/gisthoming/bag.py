@@ -19,10 +19,19 @@ Motion: if the bag holds ``nav_msgs/msg/Odometry`` (preferred: it is measured), 
 ``geometry_msgs/msg/Twist`` / ``TwistStamped`` on a topic whose name contains ``cmd_vel``,
 every frame gets the most recent forward speed (``linear.x``) and turn rate (``angular.z``,
 positive = left) recorded before it in bag time (``None`` before the first one).
+
+A message that cannot be read (damaged, or an image whose size, ``step`` or encoding its data
+do not fit, see :mod:`gisthoming.imagemsg`) is skipped: a warning is logged (``logging``,
+logger ``gisthoming.bag``; the first :data:`WARNINGS` of them, those before the first frame
+once it comes), the source counts it
+(:attr:`BagSource.skipped`, and its description says how many), and the frames go on. A topic
+none of whose messages can be read raises :class:`~gisthoming.errors.SourceError` naming the
+first one.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -41,6 +50,11 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 IMAGE_TYPES = (IMAGE, COMPRESSED)
 
 INSTALL_HINT = 'reading ROS bags needs the rosbags package: pip install "gisthoming[ros]"'
+
+WARNINGS = 10
+"""Skipped messages logged one by one per pass through a bag; the rest are only counted."""
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -142,15 +156,19 @@ class BagSource(BaseSource):
         self.image_topic = self._pick_image(images, topic)
         self.motion_topic = self._pick_motion(motion_topic)
         self.length = self.image_topic.count
+        self.skipped = 0
+        self.first_skipped: str | None = None
+        self._pending: list[str] | None = None
         more = (
             f", first of {len(images)} image topics" if topic is None and len(images) > 1 else ""
         )
         kind = "compressed " if self.image_topic.msgtype == COMPRESSED else ""
         motion = f", motion from {self.motion_topic.name}" if self.motion_topic else ""
-        self.description = (
+        self._described = (
             f"ROS bag {self.path} topic {self.image_topic.name} "
-            f"({self.length} {kind}images{more}{motion})"
+            f"({self.length} {kind}images{more}{motion}"
         )
+        self.description = self._described + ")"
 
     def _pick_image(self, images: list[BagTopic], topic: str | None) -> BagTopic:
         if topic is None:
@@ -202,26 +220,65 @@ class BagSource(BaseSource):
             connections = [c for c in reader.connections if c.topic in wanted]
             speed: float | None = None
             turn: float | None = None
-            index = 0
+            index = 0  # frames yielded
+            counts = {name: 0 for name in wanted}  # messages read per topic
+            self.skipped, self.first_skipped = 0, None
+            self._pending = []  # warnings held until a frame comes
             for connection, bag_ns, raw in reader.messages(connections=connections):
-                what = f"{connection.topic} message {index} of {self.path}"
+                topic = connection.topic
+                what = f"{topic} message {counts[topic]} of {self.path}"
+                counts[topic] += 1
                 try:
                     msg = reader.deserialize(raw, connection.msgtype)
-                except Exception as exc:
-                    raise SourceError(f"cannot decode {what}: {exc}") from exc
-                if connection.topic != self.image_topic.name:
-                    speed, turn = _speed_and_turn(msg, connection.msgtype)
+                    if topic != self.image_topic.name:
+                        speed, turn = _speed_and_turn(msg, connection.msgtype)
+                        continue
+                    if connection.msgtype == COMPRESSED:
+                        image = compressed_from_msg(msg, what)
+                    else:
+                        image = image_from_msg(msg, what)
+                    stamp = _stamp(msg)
+                except Exception as exc:  # one bad message does not end the recording
+                    self._skip(what, exc)
                     continue
-                if connection.msgtype == COMPRESSED:
-                    image = compressed_from_msg(msg, what)
-                else:
-                    image = image_from_msg(msg, what)
-                stamp = _stamp(msg)
                 timestamp = stamp if stamp is not None else bag_ns * 1e-9
+                if self._pending is not None:
+                    for text in self._pending:  # frames follow: these were skips, not the end
+                        _log.warning(text)
+                    self._pending = None
                 yield Frame(image, index, timestamp, forward_speed=speed, turn_rate=turn)
                 index += 1
+            if index == 0 and self.first_skipped is not None:
+                raise SourceError(
+                    f"no readable image on {self.image_topic.name} of {self.path}: "
+                    f"{_count(self.skipped, 'message')} skipped, the first: {self.first_skipped}"
+                )
         finally:
             reader.close()
+
+    def _skip(self, what: str, exc: Exception) -> None:
+        """Count, describe and (the first :data:`WARNINGS`) log a message that was skipped."""
+        if isinstance(exc, SourceError):
+            reason = str(exc)
+        else:
+            lines = str(exc).strip().splitlines()
+            reason = f"cannot decode {what}: {lines[-1] if lines else type(exc).__name__}"
+        self.skipped += 1
+        if self.first_skipped is None:
+            self.first_skipped = reason
+        self.description = (f"{self._described}; "
+                            f"{_count(self.skipped, 'unreadable message')} skipped)")
+        if self.skipped <= WARNINGS:
+            more = " (further ones are only counted)" if self.skipped == WARNINGS else ""
+            text = f"skipped {reason}{more}"
+            if self._pending is None:
+                _log.warning(text)
+            else:  # a topic that never gives a frame is one error, not a warning per message
+                self._pending.append(text)
+
+
+def _count(n: int, thing: str) -> str:
+    return f"{n} {thing}" + ("" if n == 1 else "s")
 
 
 def split_spec(rest: str) -> tuple[str, str | None]:

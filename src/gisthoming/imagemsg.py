@@ -12,6 +12,13 @@ Supported ``Image`` encodings (:data:`SUPPORTED_ENCODINGS`): ``mono8``, ``mono16
 ``bayer_rggb8/bggr8/gbrg8/grbg8`` and their 16-bit forms (demosaiced), ``yuv422`` (UYVY) and
 ``yuv422_yuy2`` (YUYV). Anything else (floating point depth, ``8UC2``, ...) raises
 :class:`~gisthoming.errors.SourceError` naming the encoding.
+
+Messages come from cameras, bags and networks, so nothing in them is trusted: the size,
+``step`` and encoding are checked against the data before anything is allocated (a message
+never costs much more memory than its data and the decoded image), images of more than
+:data:`MAX_MESSAGE_PIXELS` pixels are refused, and so are compressed images whose header
+declares more (read before decoding) or that end before their image does. Every failure is
+a :class:`~gisthoming.errors.SourceError` naming the message.
 """
 
 from __future__ import annotations
@@ -23,7 +30,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.errors import SourceError
-from gisthoming.sources import ImageArray, normalise_image
+from gisthoming.sources import (
+    ImageArray,
+    _image_size,
+    _ImageHeaderError,
+    normalise_image,
+)
+
+MAX_MESSAGE_PIXELS = 1 << 24
+"""The largest image a message may hold, in pixels (16.8 million: 4096x4096; 4K UHD fits).
+
+A frame of this size costs the robot loop about 250 MB while it is processed (the decoded
+image and the working image's float copy of its middle band); 16-bit compressed images
+more while they are decoded.
+"""
 
 # encoding -> (bytes per channel value, channels, OpenCV conversion to BGR or None)
 _LAYOUTS: dict[str, tuple[int, int, int | None]] = {
@@ -57,6 +77,8 @@ _LAYOUTS: dict[str, tuple[int, int, int | None]] = {
     "yuv422_yuy2": (1, 2, cv2.COLOR_YUV2BGR_YUY2),
     "yuyv": (1, 2, cv2.COLOR_YUV2BGR_YUY2),
 }
+#: Conversions of packed 4:2:2 data, where two neighbouring pixels share their colour.
+_PAIRED_COLUMNS = {cv2.COLOR_YUV2BGR_UYVY, cv2.COLOR_YUV2BGR_YUY2}
 
 SUPPORTED_ENCODINGS: tuple[str, ...] = (
     "mono8", "mono16", "bgr8", "rgb8", "bgra8", "rgba8", "bgr16", "rgb16", "bgra16", "rgba16",
@@ -100,29 +122,41 @@ def decode_raw(
     Raises
     ------
     SourceError
-        Unsupported encoding, or data that does not fit the size.
+        Unsupported encoding, an empty or too large image, a ``step`` shorter than a row or
+        longer than the data, data shorter than ``height`` rows of ``step`` bytes (the last
+        one may lack its padding), or packed YUV 4:2:2 of odd width.
     """
     layout = _LAYOUTS.get(encoding.strip().lower())
     if layout is None:
         supported = ", ".join(SUPPORTED_ENCODINGS)
         raise SourceError(
-            f"unsupported image encoding {encoding!r} in {what} (supported: {supported})"
+            f"unsupported image encoding {encoding[:40]!r} in {what} (supported: {supported})"
         )
     nbytes, channels, conversion = layout
-    row = width * channels * nbytes
     if height < 1 or width < 1:
         raise SourceError(f"empty image ({width}x{height}) in {what}")
+    if height * width > MAX_MESSAGE_PIXELS:
+        raise SourceError(f"{what}: a {width}x{height} image is larger than the "
+                          f"{MAX_MESSAGE_PIXELS} pixels accepted")
+    if conversion in _PAIRED_COLUMNS and width % 2:
+        raise SourceError(f"{what}: {encoding} needs an even width (two pixels share their "
+                          f"colour), got {width}x{height}")
+    row = width * channels * nbytes
     if step < row:
         raise SourceError(f"{what}: step {step} is less than {row} bytes per row")
     buf = np.frombuffer(data, dtype=np.uint8)
-    if buf.size < height * step - (step - row):
+    need = (height - 1) * step + row  # the last row may come without its padding
+    if buf.size < need:
         raise SourceError(
-            f"{what}: {buf.size} bytes of data, a {width}x{height} {encoding} image needs "
-            f"{height * step}"
+            f"{what}: {buf.size} bytes of data, a {width}x{height} {encoding} image with "
+            f"step {step} needs {need}"
         )
-    if buf.size < height * step:  # last row without its padding
-        buf = np.concatenate([buf, np.zeros(height * step - buf.size, np.uint8)])
-    rows = buf[: height * step].reshape(height, step)[:, :row]
+    if step > buf.size:  # one row
+        raise SourceError(f"{what}: step {step} is longer than the {buf.size} bytes of data")
+    # A view of the rows in the data: nothing is allocated for the padding.
+    rows = np.lib.stride_tricks.as_strided(
+        buf, shape=(height, row), strides=(step if height > 1 else row, 1), writeable=False
+    )
     pixels: NDArray[Any]
     if nbytes == 2:
         dtype = np.dtype(">u2" if is_bigendian else "<u2")
@@ -132,27 +166,52 @@ def decode_raw(
     shape = (height, width) if channels == 1 else (height, width, channels)
     pixels = np.ascontiguousarray(pixels.reshape(shape))
     if conversion is not None:  # packed YUV 4:2:2 goes in as (H, W, 2), as OpenCV wants
-        pixels = cv2.cvtColor(pixels, conversion)
+        try:
+            pixels = cv2.cvtColor(pixels, conversion)
+        except cv2.error as exc:
+            why = str(exc).strip().splitlines()[-1][:200]
+            raise SourceError(f"{what}: cannot convert {encoding} ({width}x{height}): {why}"
+                              ) from None
     return normalise_image(pixels, what)
 
 
 def decode_compressed(fmt: str, data: Any, *, what: str = "compressed image") -> ImageArray:
-    """Decode a ``sensor_msgs/CompressedImage`` (JPEG, PNG, ... as ``cv2.imdecode`` reads).
+    """Decode a ``sensor_msgs/CompressedImage`` (JPEG, PNG, BMP, TIFF, WebP or PNM data).
 
     ``compressedDepth`` messages (``image_transport``'s depth plugin) carry a 12-byte header
-    before the PNG; it is skipped. 16-bit results are scaled to 8 bits.
+    before the PNG; it is skipped. 16-bit results are scaled to 8 bits. The image's size is
+    read from its header before it is decoded.
 
     Raises
     ------
     SourceError
-        If the data is not an image OpenCV can decode.
+        If the data is not an image of those formats, is truncated or corrupt, or declares
+        more than :data:`MAX_MESSAGE_PIXELS` pixels.
     """
     buf = np.frombuffer(data, dtype=np.uint8)
     if "compresseddepth" in fmt.replace(" ", "").lower() and buf.size > 12:
         buf = buf[12:]
-    image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
-    if image is None:
-        raise SourceError(f"{what}: cannot decode {fmt or 'compressed'!r} data ({buf.size} bytes)")
+    name = repr(fmt[:40] or "compressed")
+    if not buf.size:
+        raise SourceError(f"{what}: no {name} data")
+    try:  # the size from the header first: a few bytes may declare billions of pixels
+        width, height = _image_size(buf.tobytes())
+    except _ImageHeaderError as exc:
+        raise SourceError(f"{what}: cannot decode {name} data ({buf.size} bytes: {exc})"
+                          ) from None
+    if width < 1 or height < 1:
+        raise SourceError(f"{what}: cannot decode {name} data (an empty {width}x{height} "
+                          "image)")
+    if width * height > MAX_MESSAGE_PIXELS:
+        raise SourceError(f"{what}: a {width}x{height} image is larger than the "
+                          f"{MAX_MESSAGE_PIXELS} pixels accepted")
+    why = ""
+    try:
+        image = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:  # e.g. out of memory
+        image, why = None, ": " + str(exc).strip().splitlines()[-1].rpartition("error: ")[2][:200]
+    if image is None or image.size == 0:
+        raise SourceError(f"{what}: cannot decode {name} data ({buf.size} bytes{why})")
     return normalise_image(image, what)
 
 

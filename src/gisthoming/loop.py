@@ -10,11 +10,20 @@ action         when                                                             
 =============  ===============================================================  ============
 ``drive``      a fresh, usable frame, confidence >= ``min_confidence``          the command
 ``finished``   the Repeater says the route is finished (latched)                zero
+``unusable``   the frame is far below the taught size (under                    zero
+               ``safety.min_frame_fraction`` of its width or height) or has
+               too little structure to search (:func:`structure` below
+               ``safety.min_structure``); the Repeater does not use it
 ``blank``      the frame carries no information (constant: black, covered)      zero
 ``lost``       confidence below ``safety.min_confidence``                       zero
-``stale``      the frame is older than ``safety.frame_timeout_s`` (not used)    zero
+``stale``      the frame is older than ``safety.frame_timeout_s``, or stamped   zero
+               further in the future than that (not used)
 ``no_frame``   no fresh frame for ``frame_timeout_s`` (:meth:`RobotLoop.idle`)  zero
 =============  ===============================================================  ============
+
+An ``unusable`` frame leaves the Repeater as it was (:meth:`~gisthoming.repeat.Repeater.hold`:
+its place, belief and frame count do not move, as they would not for a frame that never came);
+the step carries the Repeater's answer for where it is, with zero confidence, and the reason.
 
 The Repeater is told what was sent (:meth:`~gisthoming.repeat.Repeater.sent`), so its progress
 belief moves by what the robot was told to do. A loop over *recorded* frames
@@ -35,15 +44,104 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any, Protocol
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from gisthoming.config import SafetyConfig
+from gisthoming.config import ImageConfig, SafetyConfig
 from gisthoming.control import STOP, Command
+from gisthoming.preprocess import Crop, check_frame, working_image
 from gisthoming.repeat import Repeater, RepeatResult
 
 PACE_WARNING_FRAMES = 50
 """Consecutive frames with the pace belief at the limit of its range before a warning."""
+
+STRUCTURE_SIGMA_PX = 4.0
+"""The scale of :func:`structure`: a Gaussian blur of this sigma in working-image pixels."""
+
+
+def structure(working: NDArray[np.float32]) -> float:
+    """How much fine structure a working image has for the gist to search (0..~1).
+
+    The standard deviation of the image minus its Gaussian blur (sigma
+    :data:`STRUCTURE_SIGMA_PX` working pixels) over the standard deviation of the image,
+    computed at half the working resolution. It does not depend on brightness or contrast:
+    0 for a constant image, about 0.01-0.02 for a frame of 8x8 pixels or fewer scaled up
+    to the working size (at most 0.035 for any 8-pixel-wide pattern found), 0.1-0.7 for
+    camera frames, about 1 for white noise at full size. ``docs/method.md`` gives the
+    measured numbers behind ``safety.min_structure``.
+
+    Parameters
+    ----------
+    working : ndarray of float32, shape (H, W)
+        A working image (:func:`~gisthoming.preprocess.working_image`).
+    """
+    h, w = working.shape
+    small = cv2.resize(working, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA)
+    lo, hi = float(small.min()), float(small.max())
+    if not hi - lo > 1e-6 * max(1.0, abs(hi), abs(lo)):
+        return 0.0
+    detail = small - cv2.GaussianBlur(small, (0, 0), STRUCTURE_SIGMA_PX / 2)
+    # A floor on the contrast (0.1 % of the grey level): float rounding in a flat image is
+    # no structure.
+    contrast = max(float(small.std()), 1e-3 * max(1.0, abs(hi), abs(lo)))
+    return float(detail.std()) / contrast
+
+
+@dataclass(frozen=True)
+class FrameCheck:
+    """What the robot loop found about a frame before the Repeater sees it.
+
+    Attributes
+    ----------
+    reason : str
+        Why the frame is unusable; ``""`` when it is usable.
+    working : ndarray of float32 or None
+        The working image (None when the frame was refused by its size).
+    crop : Crop or None
+    structure : float or None
+        :func:`structure` of the working image.
+    """
+
+    reason: str
+    working: NDArray[np.float32] | None = None
+    crop: Crop | None = None
+    structure: float | None = None
+
+    @property
+    def usable(self) -> bool:
+        """The Repeater may use the frame."""
+        return not self.reason
+
+
+def check_frame_use(image: NDArray[np.generic], input_size: tuple[int, int],
+                    safety: SafetyConfig, image_config: ImageConfig) -> FrameCheck:
+    """Whether a frame is usable for a route taught at ``input_size`` (width, height).
+
+    Unusable: narrower or lower than ``safety.min_frame_fraction`` of the taught frame (or
+    under 2 pixels), or, where it is not constant (constant frames are the Repeater's
+    ``blank``), with a :func:`structure` below ``safety.min_structure``.
+
+    Raises
+    ------
+    FrameError
+        If the array is not an image (not 2-D or 3-D with 1, 3 or 4 channels, not numeric).
+    """
+    if isinstance(image, np.ndarray) and image.ndim in (2, 3):
+        h, w = image.shape[:2]
+        tw, th = input_size
+        share = safety.min_frame_fraction
+        if w < max(2.0, share * tw) or h < max(2.0, share * th):
+            return FrameCheck(f"frame of {w}x{h} pixels is far below the taught {tw}x{th} "
+                              f"(safety.min_frame_fraction {share:g})")
+    working, crop = working_image(check_frame(image), image_config)
+    found = structure(working)
+    lo, hi = float(working.min()), float(working.max())
+    constant = not hi - lo > 1e-6 * max(1.0, abs(hi))  # as the gist's blank test
+    if not constant and found < safety.min_structure:
+        return FrameCheck(f"too little structure to search ({found:.3f} < "
+                          f"safety.min_structure {safety.min_structure:g})", working, crop, found)
+    return FrameCheck("", working, crop, found)
 
 
 class Action(enum.Enum):
@@ -51,6 +149,7 @@ class Action(enum.Enum):
 
     DRIVE = "drive"
     FINISHED = "finished"
+    UNUSABLE = "unusable"
     BLANK = "blank"
     LOST = "lost"
     STALE = "stale"
@@ -74,9 +173,11 @@ class LoopStep:
     command : Command
         What the robot is sent: the Repeater's command for ``drive``, zero otherwise.
     result : RepeatResult or None
-        The Repeater's answer (None for ``stale`` and ``no_frame``: it did not run).
+        The Repeater's answer (None for ``stale`` and ``no_frame``: it did not run; for
+        ``unusable``, where the Repeater is, :meth:`~gisthoming.repeat.Repeater.hold`).
     image : ndarray of uint8, shape (H, W) or (H, W, 3), or None
-        The frame, for observers that show it.
+        The frame, for observers that show it (None for ``unusable``, ``stale`` and
+        ``no_frame`` steps).
     stamp : float or None
         The frame's capture time in seconds, where the source gives one.
     name : str
@@ -85,6 +186,8 @@ class LoopStep:
         The action differs from the previous step's (for logs of what happened).
     truth_pose : ndarray, shape (3,), or None
         Ground truth ``(x, y, yaw)`` where a simulator knows it, for observers only.
+    reason : str
+        Why the robot stops, for ``unusable`` and ``stale`` steps (``""`` otherwise).
     """
 
     index: int
@@ -96,18 +199,21 @@ class LoopStep:
     name: str = ""
     changed: bool = False
     truth_pose: NDArray[np.float64] | None = None
+    reason: str = ""
 
     def to_dict(self, *, curves: bool = False) -> dict[str, Any]:
         """JSON-ready record: the Repeater's answer with the action and the command sent.
 
-        ``timestamp`` appears only where the frame had a stamp; ``curves=True`` adds each
-        path's similarity curve.
+        ``timestamp`` appears only where the frame had a stamp, ``reason`` only where the
+        step has one; ``curves=True`` adds each path's similarity curve.
         """
         out: dict[str, Any] = {"step": self.index, "action": self.action.value}
         if self.name:
             out["name"] = self.name
         if self.stamp is not None:
             out["timestamp"] = self.stamp
+        if self.reason:
+            out["reason"] = self.reason
         if self.result is not None:
             out.update(self.result.to_dict(curves=curves))
         out["linear_velocity"] = round(self.command.linear, 6)
@@ -172,13 +278,13 @@ class LoopSummary:
     ----------
     steps : int
     frames : int
-        Frames the Repeater processed.
+        Frames the Repeater processed (not ``stale``, ``no_frame`` or ``unusable`` ones).
     finished_at : int or None
         Repeater frame at which the route was first finished.
     actions : dict of str to int
         Steps per action.
     last : RepeatResult or None
-        The Repeater's latest answer.
+        The Repeater's latest answer (for an ``unusable`` frame: where it is).
     warnings : list of str
     """
 
@@ -241,7 +347,8 @@ class RobotLoop:
             :meth:`~gisthoming.repeat.Repeater.step`).
         age_s : float, optional
             How old the frame is by the robot's clock; older than
-            ``safety.frame_timeout_s``, it is dropped (``stale``).
+            ``safety.frame_timeout_s``, or stamped further ahead than that (negative), it is
+            dropped (``stale``).
         name : str
         truth_pose : ndarray, shape (3,), optional
             Ground truth for observers (simulator).
@@ -253,7 +360,18 @@ class RobotLoop:
         """
         if age_s is not None and (dropped := self.stale(age_s)) is not None:
             return dropped
-        result = self.repeater.step(image, stamp=stamp, travelled=travelled)
+        rep = self.repeater
+        check = self.check(image)
+        if not check.usable:
+            held = rep.hold()
+            self.summary.last = held
+            # Not shown either (observers draw usable views; this one may be 2x2 pixels).
+            return self._emit(Action.UNUSABLE, held, None, stamp, name, truth_pose,
+                              check.reason)
+        assert check.working is not None and check.crop is not None
+        result = rep.step_maps(rep.extractor.maps(check.working), check.crop,
+                               image_width=int(image.shape[1]), stamp=stamp,
+                               travelled=travelled)
         self.summary.frames += 1
         self.summary.last = result
         if result.finished and self.summary.finished_at is None:
@@ -269,15 +387,25 @@ class RobotLoop:
         self._check_pace()
         return self._emit(action, result, image, stamp, name, truth_pose)
 
+    def check(self, image: NDArray[np.generic]) -> FrameCheck:
+        """Whether ``image`` is usable for this loop's route (:func:`check_frame_use`)."""
+        rep = self.repeater
+        return check_frame_use(image, rep.route.input_size, self.safety, rep.config.image)
+
     def stale(self, age_s: float) -> LoopStep | None:
         """A frame ``age_s`` seconds old: past ``safety.frame_timeout_s`` it is dropped.
 
-        Returns the ``stale`` step (zero velocity; the Repeater does not see the frame), or
-        None when the frame is fresh enough to process.
+        A frame stamped further in the future than the timeout (``age_s`` below
+        ``-frame_timeout_s``: a clock or a stamp is wrong) is dropped too. Returns the
+        ``stale`` step (zero velocity; the Repeater does not see the frame), or None when the
+        frame is fresh enough to process.
         """
-        if age_s <= self.safety.frame_timeout_s:
+        timeout = self.safety.frame_timeout_s
+        if -timeout <= age_s <= timeout:
             return None
-        return self._emit(Action.STALE, None, None, None, "", None)
+        why = (f"{age_s:.3f} s old" if age_s > 0 else f"stamped {-age_s:.3f} s in the future")
+        return self._emit(Action.STALE, None, None, None, "", None,
+                          f"frame {why} (safety.frame_timeout_s {timeout:g})")
 
     def idle(self, silent_s: float) -> LoopStep | None:
         """The watchdog: with no fresh frame for ``silent_s`` seconds, stop the robot.
@@ -291,7 +419,7 @@ class RobotLoop:
 
     def _emit(self, action: Action, result: RepeatResult | None,
               image: NDArray[np.uint8] | None, stamp: float | None, name: str,
-              truth_pose: NDArray[np.float64] | None) -> LoopStep:
+              truth_pose: NDArray[np.float64] | None, reason: str = "") -> LoopStep:
         command = STOP if action.stops or result is None else result.command
         if self.replay:
             if self.repeater.estimates_pace:
@@ -299,7 +427,8 @@ class RobotLoop:
         else:
             self.repeater.sent(command.linear)
         step = LoopStep(self.summary.steps, action, command, result, image, stamp, name,
-                        changed=action is not self._last_action, truth_pose=truth_pose)
+                        changed=action is not self._last_action, truth_pose=truth_pose,
+                        reason=reason)
         self._last_action = action
         self.summary.steps += 1
         self.summary.actions[action.value] += 1

@@ -28,6 +28,7 @@ taught frame (``PathModel.contrast``), clipped to [0, 1]; fused as the mean over
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -51,7 +52,7 @@ from gisthoming.localize import (
     make_localizer,
     px_per_radian,
 )
-from gisthoming.preprocess import Crop, working_image
+from gisthoming.preprocess import Crop, crop_for, working_image
 from gisthoming.progress import ProgressFilter
 from gisthoming.route import Route, segment_curvature
 
@@ -236,6 +237,7 @@ class Repeater:
         # repeated at the speed it was taught, as the pace belief assumes.
         assumed = ccfg.forward_speed if np.isnan(route.motion.forward_speed).all() else None
         self._curvature = [segment_curvature(route, p, assumed) for p in range(route.n_paths)]
+        self._blank_maps: GistMaps | None = None
         self.reset(start_segment)
 
     def reset(self, segment: int = 0, *, anywhere: bool = False) -> None:
@@ -354,10 +356,37 @@ class Repeater:
         for name, value in (("stamp (s)", stamp), ("travelled (m)", travelled)):
             if value is not None and not math.isfinite(value):
                 raise FrameError(f"{name} must be a finite number, got {value}")
-        rcfg, ccfg = self.config.repeat, self.config.control
-        before = list(self.segments)
+        ccfg = self.config.control
         self.localizer.predict(Motion(stamp, travelled, self._last_speed, ccfg.forward_speed),
                                first_frame=self.frame == 0)
+        return self._answer(maps, crop, image_width)
+
+    def hold(self) -> RepeatResult:
+        """The answer for a frame the Repeater does not use; nothing changes.
+
+        The robot loop's ``unusable`` frames (:mod:`gisthoming.loop`): the result says where
+        the Repeater is (segments, progress, finished, the belief's spread) with zero heading,
+        confidence and command, and its place, progress belief, frame count and last speed
+        stay as they were, as for a frame that never came. ``frame`` is the count of frames
+        processed so far (the index the next one gets).
+        """
+        if self._blank_maps is None:
+            icfg = self.config.image
+            self._blank_maps = self.extractor.maps(np.zeros((icfg.height, icfg.width),
+                                                            np.float32))
+        state = (list(self.segments), self.finished, self.frame, self._last_speed)
+        try:
+            result = self._answer(self._blank_maps, crop_for(self.route.input_size,
+                                                             self.config.image),
+                                  self.route.input_size[0])
+        finally:
+            self.segments, self.finished, self.frame, self._last_speed = state
+        return dataclasses.replace(result, blank=False)
+
+    def _answer(self, maps: GistMaps, crop: Crop, image_width: int) -> RepeatResult:
+        """Steps 1-5 of :meth:`step` after the belief's prediction: search, localize, steer."""
+        rcfg, ccfg = self.config.repeat, self.config.control
+        before = list(self.segments)
         # 1. The thesis's window search of every path's current keyframe, and their fusion.
         keyframe_searches = self.heading.keyframe_searches(maps, before)
         fused_keyframes = self.heading.fuse(keyframe_searches)

@@ -18,10 +18,16 @@ Modes (parameter ``mode``):
 
 Safety in repeat mode is the robot loop's (:class:`gisthoming.loop.RobotLoop`, the same as the
 command line's and the simulator's): the Twist is zero when the route is finished, when the frame
-is blank, when its confidence is below ``safety.min_confidence`` ("lost"), when its header stamp
-is older than ``safety.frame_timeout_s`` by the node's clock (the frame is dropped; a zero stamp
-is taken as fresh), and, from a steady-clock timer, whenever no fresh image was accepted for
-``safety.frame_timeout_s`` seconds (also before the first image). The subscription keeps only
+is unusable (far below the taught size, or too little structure to search), when it is blank,
+when its confidence is below ``safety.min_confidence`` ("lost"), when its header stamp is older
+than ``safety.frame_timeout_s`` by the node's clock or further in the future than that (the
+frame is dropped; a zero stamp is taken as fresh), and, from a steady-clock timer, whenever no
+fresh image was accepted for ``safety.frame_timeout_s`` seconds (also before the first image).
+No message stops the node: one that cannot be used (a stamp that is no time, a size, ``step``
+or encoding its data do not fit, an image over
+:data:`~gisthoming.imagemsg.MAX_MESSAGE_PIXELS`, an error while it is processed) is logged
+(at most every 5 s), counted and skipped; it is not an accepted image, so the timer stops the
+robot when only such messages come. The subscription keeps only
 the newest frame (sensor-data QoS, depth 1; best effort unless ``image_reliability`` is
 ``reliable``), so frames that queue while one is processed are skipped, never driven on late.
 The node publishes a zero Twist when it shuts down.
@@ -39,16 +45,21 @@ Status (``std_msgs/msg/String``, one JSON object per processed frame). Repeat mo
     {"mode": "repeat", "frame": 12, "stamp": 1712.5, "action": "drive", "segment": 3,
      "segments": [3, 3, 4], "progress": 0.25, "heading_px": 4.2, "heading_rad": 0.0131,
      "confidence": 0.83, "spread_m": 0.12, "finished": false, "lost": false, "blank": false,
-     "linear": 0.3, "angular": -0.0131, "processing_ms": 4.1, "dropped": 0}
+     "reason": null, "linear": 0.3, "angular": -0.0131, "processing_ms": 4.1, "dropped": 0,
+     "skipped": 0, "skip_reason": null}
 
 ``frame`` counts the frames the route follower processed, ``action`` is the robot loop's
-(drive, finished, blank, lost), ``stamp`` is the image's header stamp
-(s), ``segment`` the median of the paths' ``segments``, ``spread_m`` the standard deviation of
-the progress belief in metres (null for a route without recorded motion),
-``linear``/``angular`` the Twist actually published (zero when finished or lost), ``dropped``
-the stale frames skipped so far.
+(drive, finished, unusable, blank, lost), ``reason`` says why a frame is unusable, ``stamp``
+is the image's header stamp (s), ``segment`` the median of the paths' ``segments``,
+``spread_m`` the standard deviation of the progress belief in metres (null for a route without
+recorded motion), ``linear``/``angular`` the Twist actually published (zero unless the action
+is drive), ``dropped`` the stale frames dropped so far, ``skipped`` the messages skipped so far
+and ``skip_reason`` why the last one was. A stale frame publishes ``{"mode": "repeat",
+"action": "stale", "stamp", "reason", "linear": 0.0, "angular": 0.0, "dropped", "skipped",
+"skip_reason"}``, a skipped message ``{"mode", "action": "skipped", "reason", "dropped",
+"skipped", "skip_reason"}`` (no Twist is published for it).
 Teach mode: ``{"mode": "teach", "frame", "stamp", "segments", "new_segment", "blank",
-"processing_ms"}``.
+"processing_ms", "dropped", "skipped", "skip_reason"}``.
 
 Parameters: those of :data:`gisthoming.ros2.params.NODE_PARAMETERS` plus every
 :class:`~gisthoming.Config` value as ``section.key`` (:mod:`gisthoming.ros2.params`). In repeat
@@ -82,14 +93,13 @@ from rclpy.qos import (
     QoSReliabilityPolicy,
     qos_profile_sensor_data,
 )
-from rclpy.time import Time
 from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from gisthoming.config import Config
-from gisthoming.errors import ConfigError, GisthomingError
+from gisthoming.errors import ConfigError, GisthomingError, SourceError
 from gisthoming.imagemsg import compressed_from_msg, image_from_msg
 from gisthoming.loop import Action, LoopStep, RobotLoop
 from gisthoming.repeat import Repeater
@@ -169,6 +179,9 @@ class GisthomingNode(Node):
         self.repeater: Repeater | None = None
         self.frames = 0
         self.dropped = 0
+        self.skipped = 0
+        self.skip_reason: str | None = None
+        self._skipped_silent = 0  # skipped since the last frame the robot loop took
         self.processing_ms: list[float] = []
         self._segments: list[int] = []
         self._timed_out = False
@@ -318,49 +331,79 @@ class GisthomingNode(Node):
     # --- frames -----------------------------------------------------------------------------
 
     def _stamp(self, msg: Any) -> tuple[float | None, float]:
-        """(header stamp in s or None when zero, age in s by the node clock; 0 when unknown)."""
-        stamp = msg.header.stamp
-        if stamp.sec == 0 and stamp.nanosec == 0:
-            return None, 0.0
-        now = self.get_clock().now()
-        age = (now - Time.from_msg(stamp, clock_type=now.clock_type)).nanoseconds * 1e-9
-        return stamp.sec + stamp.nanosec * 1e-9, age
+        """(header stamp in s or None when zero, age in s by the node clock; 0 when unknown).
 
-    def _decode(self, msg: Any) -> ImageArray | None:
+        Raises
+        ------
+        SourceError
+            A stamp that is no time (negative seconds, nanoseconds of 1 s or more).
+        """
+        stamp = msg.header.stamp
+        sec, nanosec = int(stamp.sec), int(stamp.nanosec)
+        if sec == 0 and nanosec == 0:
+            return None, 0.0
+        if sec < 0 or not 0 <= nanosec < 10**9:
+            raise SourceError(f"header stamp sec={sec} nanosec={nanosec} is not a valid time")
+        now = self.get_clock().now().nanoseconds
+        return sec + nanosec * 1e-9, (now - (sec * 10**9 + nanosec)) * 1e-9
+
+    def _decode(self, msg: Any) -> ImageArray:
         what = f"frame on {self.image_sub.topic_name}"
-        try:
-            if isinstance(msg, CompressedImage):
-                return compressed_from_msg(msg, what)
-            return image_from_msg(msg, what)
-        except GisthomingError as exc:
-            self.get_logger().error(str(exc), throttle_duration_sec=5.0)
-            return None
+        if isinstance(msg, CompressedImage):
+            return compressed_from_msg(msg, what)
+        return image_from_msg(msg, what)
 
     def _on_image(self, msg: Any) -> None:
+        """Every camera message: a frame for the robot loop or the Teacher, or skipped.
+
+        Nothing in a message stops the node: whatever fails in it (a stamp that is no time,
+        a size or encoding the data do not fit, an image too large, an error while it is
+        processed) is logged, counted and skipped, and the node goes on with the next one.
+        """
         t0 = time.perf_counter()
-        stamp, age = self._stamp(msg)
-        if self.repeater is not None and (dropped := self.loop.stale(age)) is not None:
-            self._repeat_stale(dropped, age)
-            return
-        image = self._decode(msg)
-        if image is None:
-            return
         try:
+            stamp, age = self._stamp(msg)
+            if self.repeater is not None and (dropped := self.loop.stale(age)) is not None:
+                self._repeat_stale(dropped, stamp)
+                return
+            image = self._decode(msg)
             if self.repeater is not None:
                 self._repeat_frame(image, stamp, t0)
             else:
                 self._teach_frame(image, stamp, t0)
-        except GisthomingError as exc:
-            self.get_logger().error(f"frame skipped: {exc}", throttle_duration_sec=5.0)
+        except Exception as exc:  # a bad message or frame: skip it, never stop the node
+            self._skip(exc)
 
-    def _repeat_stale(self, step: LoopStep, age: float) -> None:
+    def _skip(self, exc: Exception) -> None:
+        """Log (throttled), count and report a message that could not be used."""
+        reason = _reason(exc)
+        self.skipped += 1
+        self._skipped_silent += 1
+        self.skip_reason = reason
+        self.get_logger().error(
+            f"skipped a message on {self.image_sub.topic_name}: {reason} "
+            f"({self.skipped} skipped so far)",
+            throttle_duration_sec=5.0,
+        )
+        self._publish_status({"mode": self.mode, "action": "skipped", "reason": reason})
+
+    def _publish_status(self, status: dict[str, Any]) -> None:
+        status.update(dropped=self.dropped, skipped=self.skipped, skip_reason=self.skip_reason)
+        try:
+            self.status_pub.publish(String(data=json.dumps(status)))
+        except Exception as exc:  # e.g. the context is shutting down
+            self.get_logger().error(f"status not published: {_reason(exc)}",
+                                    throttle_duration_sec=5.0)
+
+    def _repeat_stale(self, step: LoopStep, stamp: float | None) -> None:
         self.dropped += 1
         self.cmd_pub.publish(_twist(step))
         self.get_logger().warning(
-            f"dropped a stale frame ({age:.3f} s old, timeout {self.image_timeout} s; "
-            "check the camera and node clocks): stopping",
+            f"dropped a stale frame: {step.reason}; check the camera and node clocks: stopping",
             throttle_duration_sec=5.0,
         )
+        self._publish_status({"mode": "repeat", "action": step.action.value, "stamp": stamp,
+                              "reason": step.reason, "linear": 0.0, "angular": 0.0})
 
     def _repeat_frame(self, image: ImageArray, stamp: float | None, t0: float) -> None:
         step = self.loop.step(image, stamp=stamp)
@@ -369,13 +412,14 @@ class GisthomingNode(Node):
         self.cmd_pub.publish(twist)
         self._last_accepted = time.monotonic()
         self._timed_out = False
+        self._skipped_silent = 0
         ms = (time.perf_counter() - t0) * 1000.0
         self._note(ms)
         if step.changed:
             self._log_action(step)
         status = repeat_status(step)
-        status.update(stamp=stamp, processing_ms=round(ms, 3), dropped=self.dropped)
-        self.status_pub.publish(String(data=json.dumps(status)))
+        status.update(stamp=stamp, processing_ms=round(ms, 3))
+        self._publish_status(status)
 
     def _on_twist(self, msg: Any) -> None:
         linear, angular = float(msg.linear.x), float(msg.angular.z)
@@ -402,7 +446,7 @@ class GisthomingNode(Node):
             "segments": self._segments, "new_segment": any(step.new_segment),
             "blank": step.blank, "processing_ms": round(ms, 3),
         }  # fmt: skip
-        self.status_pub.publish(String(data=json.dumps(status)))
+        self._publish_status(status)
 
     def _note(self, ms: float) -> None:
         self.frames += 1
@@ -421,6 +465,8 @@ class GisthomingNode(Node):
             )
         elif step.action is Action.BLANK:
             log.warning(f"blank frame {result.frame} (no information): stopping")
+        elif step.action is Action.UNUSABLE:
+            log.warning(f"unusable frame: {step.reason}: stopping")
         elif step.index > 0:
             log.info(f"driving again (confidence {result.confidence:.2f})")
 
@@ -432,8 +478,11 @@ class GisthomingNode(Node):
         if step is None:
             return
         if not self._timed_out:
+            skipped = (f" ({self._skipped_silent} messages skipped, the last: {self.skip_reason})"
+                       if self._skipped_silent else "")
             self.get_logger().warning(
-                f"no fresh image on {self.image_sub.topic_name} for {silent:.2f} s: stopping"
+                f"no fresh image on {self.image_sub.topic_name} for {silent:.2f} s{skipped}: "
+                "stopping"
             )
             self._timed_out = True
         self.cmd_pub.publish(_twist(step))
@@ -485,7 +534,7 @@ class GisthomingNode(Node):
             median = statistics.median(self.processing_ms) if self.processing_ms else 0.0
             self.get_logger().info(
                 f"stopped after {self.frames} frames (median {median:.2f} ms per frame, "
-                f"{self.dropped} stale frames dropped)"
+                f"{self.dropped} stale frames dropped, {self.skipped} messages skipped)"
             )
             return
         if self.teacher is None:
@@ -522,9 +571,20 @@ def repeat_status(step: LoopStep) -> dict[str, Any]:
         "finished": result.finished,
         "lost": step.action is Action.LOST,
         "blank": result.blank,
+        "reason": step.reason or None,
         "linear": round(step.command.linear, 6),
         "angular": round(step.command.angular, 6),
     }
+
+
+def _reason(exc: BaseException) -> str:
+    """One line saying what went wrong, for logs and the status."""
+    if isinstance(exc, GisthomingError):
+        text = str(exc)
+    else:
+        lines = str(exc).strip().splitlines()  # OpenCV's messages end with the reason
+        text = f"{type(exc).__name__}: {lines[-1] if lines else ''}".rstrip(": ")
+    return text if len(text) <= 300 else text[:297] + "..."
 
 
 def _twist(step: LoopStep) -> Any:

@@ -433,14 +433,14 @@ def test_jpeg_with_a_thumbnail_and_trailing_data(tmp_path: Path) -> None:
 def test_every_format_is_sized_from_its_header(tmp_path: Path, ext: str, image: np.ndarray
                                                ) -> None:
     path = write(tmp_path / f"x{ext}", image)
-    assert sources._image_size(path.read_bytes()) == (image.shape[1], image.shape[0])
+    assert sources.image_size(path.read_bytes()) == (image.shape[1], image.shape[0])
     assert sources.read_image(path).shape[:2] == image.shape[:2]
 
 
 def test_lossless_webp_is_sized_from_its_header(tmp_path: Path) -> None:
     _, buf = cv2.imencode(".webp", textured(), [cv2.IMWRITE_WEBP_QUALITY, 101])
     assert buf.tobytes()[12:16] == b"VP8L"
-    assert sources._image_size(buf.tobytes()) == (80, 60)
+    assert sources.image_size(buf.tobytes()) == (80, 60)
 
 
 @pytest.mark.parametrize(

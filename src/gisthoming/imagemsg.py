@@ -32,8 +32,8 @@ from numpy.typing import NDArray
 from gisthoming.errors import SourceError
 from gisthoming.sources import (
     ImageArray,
-    _image_size,
-    _ImageHeaderError,
+    ImageHeaderError,
+    image_size,
     normalise_image,
 )
 
@@ -195,8 +195,8 @@ def decode_compressed(fmt: str, data: Any, *, what: str = "compressed image") ->
     if not buf.size:
         raise SourceError(f"{what}: no {name} data")
     try:  # the size from the header first: a few bytes may declare billions of pixels
-        width, height = _image_size(buf.tobytes())
-    except _ImageHeaderError as exc:
+        width, height = image_size(buf.tobytes())
+    except ImageHeaderError as exc:
         raise SourceError(f"{what}: cannot decode {name} data ({buf.size} bytes: {exc})"
                           ) from None
     if width < 1 or height < 1:

@@ -194,7 +194,7 @@ MAX_IMAGE_FILE_BYTES = 2**28
 _JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
 
 
-class _ImageHeaderError(ValueError):
+class ImageHeaderError(ValueError):
     """What is wrong with an image file's bytes (the reason of a :class:`SourceError`)."""
 
 
@@ -208,9 +208,9 @@ def _u32(data: bytes, at: int, order: str = ">") -> int:
 
 def _png_size(data: bytes) -> tuple[int, int]:
     if data[12:16] != b"IHDR":
-        raise _ImageHeaderError("corrupt or not an image")
+        raise ImageHeaderError("corrupt or not an image")
     if data.rfind(b"\x00\x00\x00\x00IEND") < 0:
-        raise _ImageHeaderError("truncated: the PNG file ends before its image does")
+        raise ImageHeaderError("truncated: the PNG file ends before its image does")
     return _u32(data, 16), _u32(data, 20)
 
 
@@ -226,21 +226,21 @@ def _jpeg_size(data: bytes) -> tuple[int, int]:
         if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # no length
             continue
         if marker == 0xD9:
-            raise _ImageHeaderError("corrupt or not an image")
+            raise ImageHeaderError("corrupt or not an image")
         length = _u16(data, pos)
         if length < 2:
-            raise _ImageHeaderError("corrupt or not an image")
+            raise ImageHeaderError("corrupt or not an image")
         if marker in _JPEG_SOF:
             size = _u16(data, pos + 5), _u16(data, pos + 3)
         if marker == 0xDA:  # start of scan: the entropy-coded data follows
             break
         pos += length
     if size is None or 0 in size:
-        raise _ImageHeaderError("corrupt or not an image")
+        raise ImageHeaderError("corrupt or not an image")
     # Inside the scans 0xFF is always followed by 0x00 or a restart marker, so the end of
     # image marker is found only where the image ends.
     if data.find(b"\xff\xd9", pos) < 0:
-        raise _ImageHeaderError("truncated: the JPEG file ends before its image does")
+        raise ImageHeaderError("truncated: the JPEG file ends before its image does")
     return size
 
 
@@ -254,7 +254,7 @@ def _bmp_size(data: bytes) -> tuple[int, int]:
         h = abs(h)
     rows = ((bits * w + 31) // 32) * 4 * h  # uncompressed rows: their size is known
     if compression in (0, 3) and w > 0 and _u32(data, 10, "<") + rows > len(data):
-        raise _ImageHeaderError("truncated: the BMP file ends before its image does")
+        raise ImageHeaderError("truncated: the BMP file ends before its image does")
     return int(w), int(h)
 
 
@@ -279,13 +279,13 @@ def _tiff_size(data: bytes) -> tuple[int, int]:
                 int(struct.unpack_from(f"{order}Q", data, value_at)[0]) if kind == 16
                 else _u32(data, value_at, order))  # fmt: skip
     if 256 not in found or 257 not in found:
-        raise _ImageHeaderError("corrupt or not an image")
+        raise ImageHeaderError("corrupt or not an image")
     return found[256], found[257]
 
 
 def _webp_size(data: bytes) -> tuple[int, int]:
     if _u32(data, 4, "<") + 8 > len(data):
-        raise _ImageHeaderError("truncated: the WebP file ends before its image does")
+        raise ImageHeaderError("truncated: the WebP file ends before its image does")
     chunk = data[12:16]
     if chunk == b"VP8 " and data[23:26] == b"\x9d\x01\x2a":
         return _u16(data, 26, "<") & 0x3FFF, _u16(data, 28, "<") & 0x3FFF
@@ -294,7 +294,7 @@ def _webp_size(data: bytes) -> tuple[int, int]:
         return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
     if chunk == b"VP8X":
         return int.from_bytes(data[24:27], "little") + 1, int.from_bytes(data[27:30], "little") + 1
-    raise _ImageHeaderError("corrupt or not an image")
+    raise ImageHeaderError("corrupt or not an image")
 
 
 def _pnm_size(data: bytes) -> tuple[int, int]:
@@ -310,15 +310,15 @@ def _pnm_size(data: bytes) -> tuple[int, int]:
         tokens += line.split(b"#", 1)[0].split()
         if len(tokens) >= 3:
             return int(tokens[1]), int(tokens[2])
-    raise _ImageHeaderError("corrupt or not an image")
+    raise ImageHeaderError("corrupt or not an image")
 
 
-def _image_size(data: bytes) -> tuple[int, int]:
+def image_size(data: bytes) -> tuple[int, int]:
     """(width, height) from an image file's header, without decoding it.
 
     Raises
     ------
-    _ImageHeaderError
+    ImageHeaderError
         If the format is not one gisthoming reads, or the header is corrupt or truncated.
     """
     readers: list[tuple[bytes, Callable[[bytes], tuple[int, int]]]] = [
@@ -335,10 +335,10 @@ def _image_size(data: bytes) -> tuple[int, int]:
             try:
                 return reader(data)
             except (struct.error, IndexError, ValueError, KeyError) as exc:
-                if isinstance(exc, _ImageHeaderError):
+                if isinstance(exc, ImageHeaderError):
                     raise
-                raise _ImageHeaderError("corrupt or not an image") from None
-    raise _ImageHeaderError("not a PNG, JPEG, BMP, TIFF, WebP or PNM image")
+                raise ImageHeaderError("corrupt or not an image") from None
+    raise ImageHeaderError("not a PNG, JPEG, BMP, TIFF, WebP or PNM image")
 
 
 def read_image(path: str | os.PathLike[str]) -> ImageArray:
@@ -368,8 +368,8 @@ def read_image(path: str | os.PathLike[str]) -> ImageArray:
     except OSError as exc:
         raise SourceError(f"cannot read image {path} ({exc.strerror or exc})") from None
     try:
-        width, height = _image_size(data)
-    except _ImageHeaderError as exc:
+        width, height = image_size(data)
+    except ImageHeaderError as exc:
         raise SourceError(f"cannot read image {path} ({exc})") from None
     if width < 1 or height < 1:
         raise SourceError(f"cannot read image {path} (corrupt or not an image)")

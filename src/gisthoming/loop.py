@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import enum
 import json
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import IO, Any, Protocol
@@ -286,6 +287,8 @@ class LoopSummary:
     last : RepeatResult or None
         The Repeater's latest answer (for an ``unusable`` frame: where it is).
     warnings : list of str
+    observer_s : float
+        Seconds spent in the observers (dashboards, videos, viewers), not in the Repeater.
     """
 
     steps: int = 0
@@ -294,6 +297,7 @@ class LoopSummary:
     actions: dict[str, int] = field(default_factory=lambda: {a.value: 0 for a in Action})
     last: RepeatResult | None = None
     warnings: list[str] = field(default_factory=list)
+    observer_s: float = 0.0
 
 
 class RobotLoop:
@@ -432,8 +436,10 @@ class RobotLoop:
         self._last_action = action
         self.summary.steps += 1
         self.summary.actions[action.value] += 1
+        t0 = time.perf_counter()
         for observer in self.observers:
             observer.on_step(step)
+        self.summary.observer_s += time.perf_counter() - t0
         return step
 
     def _check_pace(self) -> None:

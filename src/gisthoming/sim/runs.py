@@ -295,9 +295,11 @@ def repeat_trial(
             pose = drive.pose
             image, hit = _look(sim, pose, timing)
             collisions += hit
-            t1 = time.perf_counter()
+            t1, watched = time.perf_counter(), loop.summary.observer_s
             step = loop.step(image, stamp=k * dt, truth_pose=pose.as_array())
-            timing.gisthoming_s += time.perf_counter() - t1
+            # gisthoming's own time: the observers (dashboards, videos) are not counted.
+            timing.gisthoming_s += (time.perf_counter() - t1
+                                    - (loop.summary.observer_s - watched))
             assert step.result is not None
             poses.append(pose.as_array())
             segments.append(step.result.segment)

@@ -9,7 +9,6 @@ numerical code: each command imports what it needs when it runs.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import subprocess
@@ -104,40 +103,10 @@ def _jsonl(target: str | None) -> Iterator[IO[str] | None]:
     if target == "-":
         yield sys.stdout
         return
-    import time
+    from gisthoming.jsonio import atomic_text
 
-    from gisthoming.jsonio import create_temp, place_temp, remove_stale_temps, write_error
-
-    path = Path(target)
-    start = time.time()
-    try:
-        fd, tmp = create_temp(path)
-    except OSError as exc:
-        raise GisthomingError(write_error(path, exc)) from exc
-    handle = os.fdopen(fd, "w", encoding="utf-8")
-    try:
+    with atomic_text(target) as handle:
         yield handle
-        try:
-            handle.flush()
-            os.fsync(handle.fileno())
-            handle.close()
-            place_temp(tmp, path)
-        except OSError as exc:
-            raise GisthomingError(write_error(path, exc)) from exc
-    finally:
-        with contextlib.suppress(OSError):
-            handle.close()
-        tmp.unlink(missing_ok=True)
-    remove_stale_temps(path, start)
-
-
-def _recorded_distance(previous: Frame | None, frame: Frame) -> float:
-    """Metres the recording drove from ``previous`` to ``frame`` (0 if unknown)."""
-    if previous is None or previous.forward_speed is None:
-        return 0.0
-    if previous.timestamp is None or frame.timestamp is None:
-        return 0.0
-    return abs(previous.forward_speed) * max(0.0, frame.timestamp - previous.timestamp)
 
 
 def repeat_config(route_config: Config, args: argparse.Namespace) -> Config:

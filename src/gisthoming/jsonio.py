@@ -26,8 +26,9 @@ import re
 import secrets
 import stat
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from gisthoming.errors import GisthomingError
 
@@ -148,6 +149,42 @@ def write_error(target: Path, exc: OSError, what: str = "") -> str:
     return f"cannot write {name}: {reason}"
 
 
+@contextlib.contextmanager
+def atomic_text(path: str | os.PathLike[str]) -> Iterator[IO[str]]:
+    """A text file that appears at ``path`` only when the ``with`` block succeeds.
+
+    Written into a temporary file of its own beside ``path`` (:func:`create_temp`), synced and
+    renamed over ``path`` (:func:`place_temp`); on an error nothing is left behind, and the
+    temporary files an earlier interrupted write left are removed.
+
+    Raises
+    ------
+    GisthomingError
+        If the file cannot be written.
+    """
+    target = Path(path)
+    start = time.time()
+    try:
+        fd, tmp = create_temp(target)
+    except OSError as exc:
+        raise GisthomingError(write_error(target, exc)) from exc
+    handle = os.fdopen(fd, "w", encoding="utf-8")
+    try:
+        yield handle
+        try:
+            handle.flush()
+            os.fsync(handle.fileno())
+            handle.close()
+            place_temp(tmp, target)
+        except OSError as exc:
+            raise GisthomingError(write_error(target, exc)) from exc
+    finally:
+        with contextlib.suppress(OSError):
+            handle.close()
+        tmp.unlink(missing_ok=True)
+    remove_stale_temps(target, start)
+
+
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
     """Write JSON to a temporary file beside ``path``, then rename it over ``path``.
 
@@ -163,21 +200,9 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> None:
     GisthomingError
         If the file cannot be written (nothing half-written is left behind).
     """
-    path = Path(path)
-    start = time.time()
     try:
-        fd, tmp = create_temp(path)
-    except OSError as exc:
-        raise GisthomingError(write_error(path, exc)) from exc
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        with atomic_text(path) as handle:
             json.dump(data, handle, indent=1)
             handle.write("\n")
-            handle.flush()
-            os.fsync(handle.fileno())
-        place_temp(tmp, path)
     except OSError as exc:
-        raise GisthomingError(write_error(path, exc)) from exc
-    finally:
-        tmp.unlink(missing_ok=True)
-    remove_stale_temps(path, start)
+        raise GisthomingError(write_error(Path(path), exc)) from exc

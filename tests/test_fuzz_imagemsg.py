@@ -139,9 +139,11 @@ def _child(kind: str) -> None:
         n = height * step + draw(st.sampled_from([0, 0, 0, -1, -row, 1, 7, -(step - row)]))
         return height, width, encoding, step, max(0, n)
 
+    text = st.text(max_size=12)
+
     @st.composite
     def wild(draw):  # type: ignore[no-untyped-def]
-        encoding = draw(st.one_of(st.sampled_from(names), st.text(max_size=12)))
+        encoding = draw(st.one_of(st.sampled_from(names), text))
         return (draw(wild_int), draw(wild_int), encoding, draw(wild_int),
                 draw(st.integers(0, 1 << 16)))
 
@@ -224,6 +226,10 @@ def _child(kind: str) -> None:
     decode_raw(4, 4, "bayer_rggb16", 8, bytes(32))
     for data in seeds.values():
         decode_compressed("", data)
+    # Hypothesis builds its table of the characters st.text may draw on first use (a list of
+    # every code point, cached on disk afterwards); build it before the address space is
+    # limited, or a first run in a fresh clone spends minutes failing to allocate it.
+    text.validate()
     status = Path("/proc/self/status").read_text().splitlines()
     vm = next(int(line.split()[1]) * 1024 for line in status if line.startswith("VmSize:"))
     limit = vm + HEADROOM_MB[kind] * 2**20

@@ -110,6 +110,28 @@ def test_camera_only_teaches_without_motion(world: tuple[Path, Path], tmp_path: 
     assert Repeater(taught).estimates_pace and not Repeater(taught).uses_motion
 
 
+def test_the_ending_of_a_builtin_route_is_reported(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["simulate", "tight", "--ending", "wall", "--trials", "1", "--json", "-q",
+                 "--length", "1.5", "--width", "320", "--height", "240"])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0, summary
+    assert summary["scenario"] == "tight" and summary["ending"] == "wall"
+
+
+def test_the_bundled_atrium_world_teaches_and_repeats(capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    """examples/worlds/atrium.xml: three rooms, two turns, its PNG posters next to the file."""
+    examples = Path(__file__).resolve().parent.parent / "examples" / "worlds"
+    code = main(["simulate", "--world", str(examples / "atrium.xml"), "--route",
+                 str(examples / "atrium.csv"), "--trials", "1", "--json", "-q",
+                 "--width", "320", "--height", "240"])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 0, summary
+    assert summary["scenario"] == "atrium" and summary["ending"] is None
+    assert 8.0 <= summary["path_length_m"] <= 15.0
+    assert summary["success_rate"] == 1.0 and summary["teach_collisions"] == 0
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
@@ -136,6 +158,10 @@ def test_camera_only_teaches_without_motion(world: tuple[Path, Path], tmp_path: 
         (["hallway", "--seed", "-1"], "--seed must be >= 0, got -1"),
         (["hallway", "--paths", "0,0"], "teach.path_offsets must not repeat an offset"),
         (["hallway", "--paths", "75,-75,75"], "got 75 more than once"),
+        (["hallway", "--ending", "cliff"],
+         "unknown ending 'cliff': choose one of corridor, wall, doorway, open"),
+        (["--world", "W", "--route", "R", "--ending", "wall"],
+         "--ending applies to built-in scenarios"),
     ],
 )
 def test_bad_input_is_one_line(world: tuple[Path, Path], extra: list[str], message: str,

@@ -1,8 +1,8 @@
 """``gisthoming simulate``: closed-loop teach-and-repeat trials in MuJoCo.
 
-    gisthoming simulate SCENARIO [--trials N] [--seed S] [--json] [--plot FILE.png]
-                        [--video FILE.mp4] [--view FILE.rrd] [--output RESULTS.json]
-                        [--save-route FILE]
+    gisthoming simulate SCENARIO [--ending corridor|wall|doorway|open] [--trials N]
+                        [--seed S] [--json] [--plot FILE.png] [--video FILE.mp4]
+                        [--view FILE.rrd] [--output RESULTS.json] [--save-route FILE]
     gisthoming simulate --world WORLD.xml --route WAYPOINTS.csv [...]
 
 Argument parsing only; the work is in :mod:`gisthoming.sim.experiment`, and what the commands
@@ -51,6 +51,10 @@ def add_subcommand(sub: Any) -> None:
                    help="built-in world (or give --world and --route)")
     s.add_argument("--world", metavar="FILE.xml", help="your own MJCF world (environment only)")
     s.add_argument("--route", metavar="FILE.csv", help="waypoints of your world: x, y rows (m)")
+    s.add_argument("--ending", metavar="corridor|wall|doorway|open",
+                   help="what the built-in route ends at: corridor (the corridor goes on; the "
+                   "default), wall (a wall 0.7 m ahead), doorway (a door opening with a room "
+                   "beyond) or open (the walls stop; an empty hall or plaza)")
     s.add_argument("--trials", type=int, default=5, help="repeat trials (default 5)")
     s.add_argument("--seed", type=int, default=0,
                    help="seed of the worlds, noise and start offsets (default 0)")
@@ -130,6 +134,10 @@ def check_options(args: argparse.Namespace) -> None:
         raise GisthomingError(f"--yaw must be in 0..180 degrees, got {args.yaw:g}")
     if not (math.isfinite(args.lateral) and args.lateral >= 0):
         raise GisthomingError(f"--lateral must be a number of metres >= 0, got {args.lateral:g}")
+    if getattr(args, "ending", None) is not None:
+        from gisthoming.sim.worlds import check_ending
+
+        check_ending(args.ending)
 
 
 def trial_config(args: argparse.Namespace) -> Any:
@@ -191,6 +199,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.world is not None and (args.teach_lighting or args.repeat_lighting):
         raise GisthomingError("--teach-lighting and --repeat-lighting apply to built-in "
                               "scenarios; a --world file sets its own lights")
+    if args.world is not None and args.ending is not None:
+        raise GisthomingError("--ending applies to built-in scenarios; a --world file ends "
+                              "where it ends")
+    ending = None if args.world is not None else args.ending or "corridor"
     if args.world is not None:
         from gisthoming.sim.engine import user_scene
 
@@ -201,6 +213,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         teach_scene, repeat_scene = builtin_scenes(
             args.scenario, seed=args.seed, length_m=args.length,
             teach_lighting=args.teach_lighting, repeat_lighting=args.repeat_lighting,
+            ending=ending or "corridor",
         )
     recorders: list[DashboardRecorder] = []
     viewers: list[Observer] = []
@@ -220,7 +233,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         report = run_experiment(teach_scene, repeat_scene, trials=args.trials, seed=args.seed,
                                 config=config, trial=tc,
                                 progress=progress_factory(args.quiet),
-                                watch=watch if args.video or args.view else None)
+                                watch=watch if args.video or args.view else None,
+                                ending=ending)
     except BaseException:
         for r in recorders:
             r.discard()
@@ -283,8 +297,10 @@ def table(report: Any) -> str:
     """The printed result table of a :class:`~gisthoming.sim.experiment.Report`."""
     s = report.summary
     d = report.to_dict(per_trial=False)
+    ending = f" ({report.ending} ending)" if report.ending not in (None, "corridor") else ""
     lines = [
-        f"{report.scenario}: taught {d['path_length_m']:.1f} m in {d['teach_frames']} frames "
+        f"{report.scenario}{ending}: taught {d['path_length_m']:.1f} m in {d['teach_frames']} "
+        "frames "
         f"({d['settings']['teach_lighting']}), {d['segments']} segments per path "
         f"({_number(d['segments_per_m'], '.1f')}/m), route {report.route_bytes / 1024:.0f} KB; "
         "repeated "

@@ -34,12 +34,18 @@ ProgressFactory = Callable[[int | None, str], Any]
 
 
 def builtin_scenes(name: str, *, seed: int = 0, length_m: float | None = None,
-                   teach_lighting: str | None = None, repeat_lighting: str | None = None
-                   ) -> tuple[SceneSource, SceneSource]:
+                   teach_lighting: str | None = None, repeat_lighting: str | None = None,
+                   ending: str = "corridor") -> tuple[SceneSource, SceneSource]:
     """The teach and repeat scenes of a built-in scenario (see :mod:`gisthoming.sim.worlds`).
 
     ``length_m`` cuts the route to its first ``length_m`` metres; the lightings default to the
-    scenario's (``outdoor``: afternoon, then morning).
+    scenario's (``outdoor``: afternoon, then morning). ``ending`` is what lies around the
+    route's end (:data:`gisthoming.sim.worlds.ENDINGS`), the same in both scenes.
+
+    Raises
+    ------
+    ConfigError
+        Unknown scenario, lighting or ending.
     """
     from gisthoming.sim.worlds import build_world, lightings
 
@@ -48,7 +54,7 @@ def builtin_scenes(name: str, *, seed: int = 0, length_m: float | None = None,
     repeat_light = repeat_lighting or repeat_light
     scenes = []
     for light in (teach_light, repeat_light):
-        w = build_world(name, seed=seed, lighting=light)
+        w = build_world(name, seed=seed, lighting=light, ending=ending)
         scenes.append(SceneSource(name=name, waypoints=truncate(w.waypoints, length_m),
                                   mjcf=w.mjcf, assets=w.assets, lighting=w.lighting))
     return scenes[0], scenes[1]
@@ -83,6 +89,9 @@ class Report:
     settings : dict
         What was run (seed, offsets, noise, camera, repeat options).
     teach_timing, repeat_timing : Timing
+    ending : str or None
+        What lies around the route's end in a built-in scenario
+        (:data:`gisthoming.sim.worlds.ENDINGS`); None for a user's world.
     """
 
     scenario: str
@@ -93,6 +102,7 @@ class Report:
     settings: dict[str, Any] = field(default_factory=dict)
     teach_timing: Timing = field(default_factory=Timing)
     repeat_timing: Timing = field(default_factory=Timing)
+    ending: str | None = None
 
     @property
     def segments(self) -> int:
@@ -104,6 +114,7 @@ class Report:
         length = self.teach.length_m
         out: dict[str, Any] = {
             "scenario": self.scenario,
+            "ending": self.ending,
             "trials": self.summary.trials,
             "successes": self.summary.successes,
             "success_rate": round(self.summary.success_rate, 4),
@@ -152,6 +163,7 @@ def run_experiment(
     progress: ProgressFactory | None = None,
     watch: Callable[[Route, np.ndarray[Any, np.dtype[np.float64]]], Sequence[Observer]]
     | None = None,
+    ending: str | None = None,
 ) -> Report:
     """Teach ``teach_scene`` once and repeat it ``trials`` times in ``repeat_scene``.
 
@@ -173,6 +185,9 @@ def run_experiment(
         ``(x, y, yaw)``, shape (n_frames, 3)) returns the observer(s) of the first trial's
         robot loop (e.g. a :class:`~gisthoming.dashboard.DashboardRecorder` or a
         :class:`~gisthoming.viewer.RerunViewer`).
+    ending : str, optional
+        The route ending the scenes were built with (:func:`builtin_scenes`), for the report;
+        None for a user's world.
     """
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
@@ -210,7 +225,7 @@ def run_experiment(
         "repeat": _plain(dataclasses.asdict(repeat or taught.route.config.repeat)),
     }
     return Report(
-        scenario=teach_scene.name, teach=taught, trials=results,
+        scenario=teach_scene.name, ending=ending, teach=taught, trials=results,
         summary=summarize([t.score for t in results]),
         route_bytes=measure_route_bytes(taught.route), settings=settings,
         teach_timing=taught.timing, repeat_timing=repeat_timing,

@@ -767,16 +767,7 @@ def brick_facade(rng: np.random.Generator, style: FacadeStyle, *, bay_w_m: float
     else:
         rows, cols = round(size * storey_m / bay_w_m), size
     px = rows / storey_m
-    brick = np.rot90(photo_gray("brick", MAX_TEXTURE_PX))
-    courses_in_photo = 11.0
-    tile_px = max(16, round(courses_in_photo * style.course_m * px))
-    tile = cv2.resize(np.ascontiguousarray(brick), (tile_px, tile_px), interpolation=cv2.INTER_AREA)
-    pair = np.hstack([tile, tile[:, ::-1]])
-    block = np.vstack([pair, pair[::-1]])
-    reps = (rows // block.shape[0] + 1, cols // block.shape[1] + 1)
-    g = _stretch(np.tile(block, reps)[:rows, :cols])
-    img = blend(g, style.brick_dark, style.brick_light)
-    img = modulate(img, 1.0 + 0.06 * fbm(rng, (rows, cols), 30.0, octaves=2))
+    img = _brickwork(rng, (rows, cols), px, style.brick_dark, style.brick_light, style.course_m)
     ww, wh = round(style.window_w * px), round(style.window_h * px)
     x0 = (cols - ww) // 2
     y1 = rows - round(style.sill_z * px)
@@ -795,6 +786,46 @@ def brick_facade(rng: np.random.Generator, style: FacadeStyle, *, bay_w_m: float
     _rect(img, x0 - 10, y1, x0 + ww + 10, y1 + round(0.08 * px), (200, 196, 186))
     return img
 
+
+
+def _brickwork(rng: np.random.Generator, shape: tuple[int, int], px: float, dark: RGB,
+               light: RGB, course_m: float) -> RGBImage:
+    """Tinted brick courses from the photograph, ``px`` pixels per metre, shape (rows, cols, 3).
+
+    The photograph is rotated to horizontal courses and tiled with mirrored copies (no seams).
+    """
+    rows, cols = shape
+    brick = np.rot90(photo_gray("brick", MAX_TEXTURE_PX))
+    courses_in_photo = 11.0
+    tile_px = max(16, round(courses_in_photo * course_m * px))
+    tile = cv2.resize(np.ascontiguousarray(brick), (tile_px, tile_px), interpolation=cv2.INTER_AREA)
+    pair = np.hstack([tile, tile[:, ::-1]])
+    block = np.vstack([pair, pair[::-1]])
+    reps = (rows // block.shape[0] + 1, cols // block.shape[1] + 1)
+    g = _stretch(np.tile(block, reps)[:rows, :cols])
+    img = blend(g, dark, light)
+    return modulate(img, 1.0 + 0.06 * fbm(rng, (rows, cols), 30.0, octaves=2))
+
+
+def brick_wall(rng: np.random.Generator, *, dark: RGB, light: RGB, width_m: float,
+               height_m: float, coping: RGB = (182, 176, 166), course_m: float = 0.075,
+               size: int = MAX_TEXTURE_PX) -> RGBImage:
+    """A free-standing garden wall: brick courses under a stone coping band (top 6 %).
+
+    Returns
+    -------
+    ndarray, shape (rows, cols, 3), uint8, rows / cols = height_m / width_m, max side ``size``
+    """
+    if height_m >= width_m:
+        rows, cols = size, round(size * width_m / height_m)
+    else:
+        rows, cols = round(size * height_m / width_m), size
+    px = rows / height_m
+    img = _brickwork(rng, (rows, cols), px, dark, light, course_m)
+    band = max(2, round(0.06 * rows))
+    _rect(img, 0, 0, cols, band, coping)
+    _rect(img, 0, band, cols, band + max(1, band // 4), darker(coping, 0.6))
+    return img
 
 @dataclass(frozen=True)
 class SkyStyle:

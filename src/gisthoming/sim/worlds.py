@@ -33,6 +33,26 @@ Lightings (:func:`lightings` gives the teach and repeat pair of a scenario):
 The geometry does not depend on the lighting (only the baked shadows are added), so the teach
 and repeat worlds of a seed are the same place.
 
+Endings (:data:`ENDINGS`): what lies around the route's last waypoint. The route itself (its
+waypoints) is the same for every ending; so is the rest of the world, except fittings that
+would stand where the ending builds.
+
+``corridor`` (the default)
+    As above: the corridors go on :data:`HALL_BEYOND_M` past the last waypoint (the end wall
+    never fills the view), the walkway and a grove go on ahead outdoors.
+``wall``
+    The route ends facing a wall :data:`END_WALL_AHEAD_M` ahead: the corridor's (or the
+    room's) end wall moves there indoors, with a radiator or shelves on it; outdoors a brick
+    garden wall stands across the path.
+``doorway``
+    The last waypoint stops in a door opening (:data:`DOORWAY_WIDTH_M` wide) of an end wall
+    whose far face it stands on: indoors a room of :data:`ROOM_BEYOND_M` lies behind it (in
+    ``tight`` the rest of the furnished room), outdoors a garden gate with a fountain ahead.
+``open``
+    The walls stop :data:`OPEN_AHEAD_M` past the last waypoint: indoors the corridor (or the
+    room) opens into an empty hall of :data:`OPEN_HALL_M`, 4 m tall; outdoors the walkway runs
+    onto a paved plaza with nothing nearer than the distant trees.
+
 Conventions: z up, the floor is z = 0, lengths in metres, angles about +z counter-clockwise.
 The route (:attr:`World.waypoints`) starts at the origin heading +x; its corners are circular
 arcs of radius >= :data:`MIN_TURN_RADIUS_M`, sampled every :data:`ROUTE_SPACING_M`. The
@@ -58,6 +78,7 @@ from gisthoming.sim import textures as tx
 from gisthoming.sim.textures import TextureCredit
 
 __all__ = [
+    "ENDINGS",
     "MIN_CLEARANCE_M",
     "MIN_TURN_RADIUS_M",
     "ROUTE_SPACING_M",
@@ -65,6 +86,7 @@ __all__ = [
     "TextureCredit",
     "World",
     "build_world",
+    "check_ending",
     "lightings",
     "route_length",
     "turn_radii",
@@ -81,6 +103,7 @@ _VALID_LIGHTINGS = {"hallway": INDOOR_LIGHTINGS, "turn": INDOOR_LIGHTINGS,
                     "tight": INDOOR_LIGHTINGS, "outdoor": OUTDOOR_LIGHTINGS}
 _TEACH_REPEAT = {"hallway": ("indoor", "indoor"), "turn": ("indoor", "indoor"),
                  "tight": ("indoor", "indoor"), "outdoor": ("afternoon", "morning")}
+ENDINGS: tuple[str, ...] = ("corridor", "wall", "doorway", "open")
 
 ROUTE_SPACING_M = 0.1
 MIN_TURN_RADIUS_M = 0.5
@@ -139,6 +162,24 @@ SHADOW_RGBA = (0.02, 0.03, 0.07, 0.25)  # both faces blend: about 45 % darker in
 SHADOW_REACH_M = 3.0  # shadows not reaching this close to the route are not baked
 CROWN_SHADOW_SCALE = 1.15  # one shadow for a tree's crown, a little wider than its main canopy
 
+# route endings (distances ahead of the last waypoint along its heading)
+END_WALL_AHEAD_M = 0.7  # ``wall``: the face of the wall ahead
+DOORWAY_WIDTH_M = 1.2  # ``doorway``: the clear opening (the jambs 0.6 m either side)
+DOORWAY_HEIGHT_M = 2.1
+DOORWAY_WALL_M = 0.1  # the door wall's thickness: its faces at -0.1 m and 0 m
+DOOR_CASING_M = 0.04  # width of the frame round the opening (it stands 2 cm proud each side)
+ROOM_BEYOND_M = (3.5, 5.0)  # ``doorway``: depth and width of the room behind the door wall
+OPEN_AHEAD_M = 0.7  # ``open``: the face of the hall's near wall, where the side walls stop
+OPEN_HALL_M = (14.0, 16.0)  # ``open``: depth and width of the hall
+OPEN_HALL_HEIGHT_M = 4.0
+GARDEN_WALL_M = (12.0, 2.2, 0.3)  # outdoors: width, height and thickness of the garden wall
+GATE_PILLAR_M = (0.4, 2.6)  # ``doorway`` outdoors: side and height of the gate pillars
+GATE_WIDTH_M = 1.6
+FOUNTAIN_AHEAD_M = 6.0  # ``doorway`` outdoors: the fountain's centre
+FOUNTAIN_RADIUS_M = 1.2
+GROVE_SHIFT_M = {"corridor": 0.0, "wall": 0.0, "doorway": 2.0, "open": 22.0}  # trees ahead
+PLAZA_M = (32.0, 28.0)  # ``open`` outdoors: length (from 2 m before the end) and width
+
 
 @dataclass(frozen=True)
 class World:
@@ -161,6 +202,8 @@ class World:
     description : str
     textures : tuple of TextureCredit
         Source and licence of every texture in the document.
+    ending : str
+        What lies around the route's end (one of :data:`ENDINGS`).
     """
 
     name: str
@@ -170,6 +213,7 @@ class World:
     lighting: str
     description: str
     textures: tuple[TextureCredit, ...]
+    ending: str = "corridor"
 
 
 def lightings(name: str) -> tuple[str, str]:
@@ -182,7 +226,8 @@ def lightings(name: str) -> tuple[str, str]:
     return _TEACH_REPEAT[name]
 
 
-def build_world(name: str, *, seed: int = 0, lighting: str | None = None) -> World:
+def build_world(name: str, *, seed: int = 0, lighting: str | None = None,
+                ending: str = "corridor") -> World:
     """Generate scenario ``name`` (one of :data:`SCENARIOS`).
 
     Parameters
@@ -192,24 +237,51 @@ def build_world(name: str, *, seed: int = 0, lighting: str | None = None) -> Wor
         Layout jitter, photograph choice and texture noise; the route does not depend on it.
     lighting : str, optional
         None: the scenario's teach lighting (:func:`lightings`).
+    ending : str
+        What lies around the route's last waypoint, one of :data:`ENDINGS` (see the module
+        notes): ``"corridor"`` (the worlds as they always were), ``"wall"``, ``"doorway"`` or
+        ``"open"``. The waypoints are the same for every ending.
 
     Raises
     ------
     ConfigError
-        Unknown scenario or lighting (the message lists the valid choices).
+        Unknown scenario, lighting or ending (the message lists the valid choices).
     """
     _check_name(name)
     light = _TEACH_REPEAT[name][0] if lighting is None else lighting
     if light not in _VALID_LIGHTINGS[name]:
         raise ConfigError(f"unknown lighting {light!r} for scenario {name!r}: "
                           f"choose one of {', '.join(_VALID_LIGHTINGS[name])}")
-    scene = _Scene(name, np.random.default_rng([seed, SCENARIOS.index(name)]), light)
+    check_ending(ending)
+    scene = _Scene(name, np.random.default_rng([seed, SCENARIOS.index(name)]), light,
+                   ending=ending)
     builder = _BUILDERS[name]
     route, description = builder(scene)
+    if ending != "corridor":
+        description = f"{description}; {_ENDING_NOTES[ending]}"
     _check_clearance(scene, route)
     return World(name=name, mjcf=scene.document(route), assets=dict(scene.assets),
                  waypoints=route, lighting=light, description=description,
-                 textures=tuple(scene.credits))
+                 textures=tuple(scene.credits), ending=ending)
+
+
+def check_ending(ending: str) -> None:
+    """Refuse an unknown route ending.
+
+    Raises
+    ------
+    ConfigError
+        Naming the ending and listing :data:`ENDINGS`.
+    """
+    if ending not in ENDINGS:
+        raise ConfigError(f"unknown ending {ending!r}: choose one of {', '.join(ENDINGS)}")
+
+
+_ENDING_NOTES = {
+    "wall": f"the route ends facing a wall {END_WALL_AHEAD_M:g} m ahead",
+    "doorway": f"the route ends in a {DOORWAY_WIDTH_M:g} m doorway, a room (a garden) beyond",
+    "open": f"the walls stop {OPEN_AHEAD_M:g} m past the end: an open hall (a plaza) beyond",
+}
 
 
 def route_length(waypoints: F64Array) -> float:
@@ -388,6 +460,7 @@ class _Scene:
     name: str
     rng: np.random.Generator
     lighting: str
+    ending: str = "corridor"
     assets: dict[str, bytes] = field(default_factory=dict)
     credits: list[TextureCredit] = field(default_factory=list)
     asset_xml: list[str] = field(default_factory=list)
@@ -656,6 +729,10 @@ class _Indoor:
         self.frame_mat = scene.material("door_frame", rgba=(0.86, 0.86, 0.84, 1))
         self._posters = list(tx.POSTER_PHOTOS)
         rng.shuffle(self._posters)
+        #: ``cull(wall, point)``: True drops a panel with an end at ``point`` on ``wall`` (a
+        #: fitting where the route's ending removed the wall). Its texture is still made, so
+        #: the random draws, and with them the rest of the world, stay as they were.
+        self.cull: Callable[[_Wall, Vec2], bool] | None = None
 
     def wall(self, wall: _Wall, texture: str | None = None, tile_m: float = WALL_TILE_M) -> None:
         """A wall box behind ``wall``'s face, textured with full-height tiles of ``tile_m``.
@@ -679,6 +756,9 @@ class _Indoor:
         Its local +x face (the face MuJoCo maps a 2-D texture onto upright and unmirrored)
         faces the room.
         """
+        if self.cull is not None and any(self.cull(wall, wall.at(s + e * size[0] / 2))
+                                         for e in (-1.0, 1.0)):
+            return
         x, y = wall.at(s, depth / 2)
         yaw = math.atan2(wall.inward[1], wall.inward[0])
         self.scene.box(prefix, (x, y, z0 + size[1] / 2), (depth / 2, size[0] / 2, size[1] / 2),
@@ -763,6 +843,193 @@ class _Indoor:
         self.scene.geom("plant", "ellipsoid", (*xy, 0.8), (0.32, 0.32, 0.45), lmat, obstacle=True)
 
 
+def _plain(kit: _Indoor, name: str, rgb: tx.RGB) -> str:
+    """A matt untextured material of colour ``rgb`` (0-255)."""
+    return kit.scene.material(name, rgba=(rgb[0] / 255, rgb[1] / 255, rgb[2] / 255, 1.0))
+
+
+# ----------------------------------------------------------------------------- route endings
+
+
+@dataclass(frozen=True)
+class _EndFrame:
+    """Coordinates about the route's last waypoint: ``u`` ahead along its heading, ``v`` left."""
+
+    origin: Vec2
+    heading: float
+
+    @staticmethod
+    def of(route: _Route) -> _EndFrame:
+        total = route_length(route.polyline())
+        origin, _ = route.point_at(total)
+        return _EndFrame(origin, route.heading)
+
+    def at(self, u: float, v: float) -> Vec2:
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        return (self.origin[0] + u * c - v * s, self.origin[1] + u * s + v * c)
+
+    def ahead(self, point: Vec2) -> float:
+        """``u`` of ``point``: its distance ahead of the last waypoint."""
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        return (point[0] - self.origin[0]) * c + (point[1] - self.origin[1]) * s
+
+    def facing_back(self, u: float, v0: float, v1: float, height: float) -> _Wall:
+        """A wall across the route at ``u`` from ``v0`` to ``v1`` (> v0), facing the route."""
+        return _Wall(self.at(u, v0), self.at(u, v1), height)
+
+    def facing_ahead(self, u: float, v0: float, v1: float, height: float) -> _Wall:
+        """A wall across the route at ``u`` from ``v0`` to ``v1`` (> v0), facing away from it."""
+        return _Wall(self.at(u, v1), self.at(u, v0), height)
+
+    def rect(self, u0: float, u1: float, v0: float, v1: float) -> tuple[Vec2, Vec2]:
+        """Centre and half extents of the axis-aligned box around a ``u``, ``v`` rectangle."""
+        pts = np.array([self.at(u, v) for u in (u0, u1) for v in (v0, v1)])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return ((float(lo[0] + hi[0]) / 2, float(lo[1] + hi[1]) / 2),
+                (float(hi[0] - lo[0]) / 2, float(hi[1] - lo[1]) / 2))
+
+    def box(self, scene: _Scene, prefix: str, u: float, v: float, z: float, half: Vec3,
+            material: str, obstacle: bool = True) -> None:
+        """A box at (``u``, ``v``, ``z``) with half extents (along ``u``, along ``v``, up)."""
+        scene.box(prefix, (*self.at(u, v), z), half, material, self.heading, obstacle)
+
+
+#: ``u`` of the corridor's side walls' far end, per ending (indoor corridors and rooms).
+def _walls_stop(ending: str, corridor_beyond: float) -> float:
+    return {"corridor": corridor_beyond, "wall": END_WALL_AHEAD_M,
+            "doorway": -DOORWAY_WALL_M, "open": OPEN_AHEAD_M - WALL_THICKNESS_M}[ending]
+
+
+def _cull_past(frame: _EndFrame, walls: Sequence[_Wall], stop: float
+               ) -> Callable[[_Wall, Vec2], bool]:
+    """Drop fittings on ``walls`` that reach further ahead than ``stop`` (metres)."""
+    def cull(wall: _Wall, point: Vec2) -> bool:
+        return wall in walls and frame.ahead(point) > stop + 1e-6
+    return cull
+
+
+def _door_wall(kit: _Indoor, frame: _EndFrame, half_span: float, texture: str) -> None:
+    """A wall across the route's end with a doorway the last waypoint stands in.
+
+    Its faces lie at ``u`` = -:data:`DOORWAY_WALL_M` (towards the route) and 0; it spans ``v``
+    from -``half_span`` to ``half_span`` with a :data:`DOORWAY_WIDTH_M` opening, cased in a
+    frame, centred on the route.
+    """
+    scene, h = kit.scene, kit.height
+    t, o, c = DOORWAY_WALL_M, DOORWAY_WIDTH_M / 2, DOOR_CASING_M
+    u = -t / 2
+    piece = half_span - o - c
+    mat = scene.material(f"{texture}_x{_fmt(piece / WALL_TILE_M)}", texture,
+                         repeat=(piece / WALL_TILE_M, 1.0))
+    for side in (1.0, -1.0):
+        frame.box(scene, "door_wall", u, side * (o + c + piece / 2), h / 2,
+                  (t / 2, piece / 2, h / 2), mat)
+        frame.box(scene, "doorway_jamb", u, side * (o + c / 2), DOORWAY_HEIGHT_M / 2,
+                  (t / 2 + 0.02, c / 2, DOORWAY_HEIGHT_M / 2), kit.frame_mat)
+    lintel = _plain(kit, "lintel", kit.style.paint)
+    frame.box(scene, "lintel", u, 0.0, (h + DOORWAY_HEIGHT_M) / 2,
+              (t / 2, o + c, (h - DOORWAY_HEIGHT_M) / 2), lintel, obstacle=False)
+    frame.box(scene, "doorway_head", u, 0.0, DOORWAY_HEIGHT_M + c / 2,
+              (t / 2 + 0.02, o + 2 * c, c / 2), kit.frame_mat, obstacle=False)
+
+
+def _room_ahead(kit: _Indoor, frame: _EndFrame, u0: float, depth: float, half_width: float,
+                height: float, texture: str, tile_m: float) -> tuple[_Wall, _Wall, _Wall]:
+    """Left, right and far walls of a room from ``u0`` to ``u0 + depth`` (walls built)."""
+    u1 = u0 + depth
+    left = _Wall(frame.at(u1, half_width), frame.at(u0, half_width), height)
+    right = _Wall(frame.at(u0, -half_width), frame.at(u1, -half_width), height)
+    far = frame.facing_back(u1, -half_width, half_width, height)
+    for wall in (left, right, far):
+        kit.wall(wall, texture, tile_m)
+    return left, right, far
+
+
+def _far_wall(frame: _EndFrame, ending: str, height: float) -> _Wall | None:
+    """The wall facing the route across the room or hall of an ending (None: no such room)."""
+    if ending == "doorway":
+        depth, width = ROOM_BEYOND_M
+        return frame.facing_back(depth, -width / 2, width / 2, height)
+    if ending == "open":
+        depth, width = OPEN_HALL_M
+        return frame.facing_back(OPEN_AHEAD_M + depth, -width / 2, width / 2, OPEN_HALL_HEIGHT_M)
+    return None
+
+
+def _panel_lights(kit: _Indoor, frame: _EndFrame, spots: Sequence[Vec2], z: float) -> None:
+    lamp = kit.scene.material("light_panel")  # made with the corridor's ceiling
+    for u, v in spots:
+        kit.scene.box("light", (*frame.at(u, v), z - 0.01),
+                      (LIGHT_PANEL_M[0] / 2, LIGHT_PANEL_M[1] / 2, 0.01), lamp, obstacle=False)
+
+
+def _floor_and_ceiling_ahead(kit: _Indoor, frame: _EndFrame, u0: float, u1: float,
+                             half_width: float, height: float) -> None:
+    centre, half = frame.rect(u0, u1, -half_width, half_width)
+    kit.scene.plane("floor", centre, half, 0.0, "floor")
+    kit.scene.plane("ceiling", centre, half, height, "ceiling", facing_down=True)
+
+
+def _indoor_ending(kit: _Indoor, frame: _EndFrame, ending: str, half_width: float,
+                   far_decor: Callable[[_Wall], None], radiator: bool = True) -> None:
+    """Build the end of an indoor route (after the rest of the world).
+
+    ``half_width``: of the corridor or room the route ends in (its side walls at +-this,
+    already built up to :func:`_walls_stop`; a ``wall`` ending's end wall too).
+    ``far_decor(wall)`` dresses the wall facing the route across a ``doorway`` room or an
+    ``open`` hall; ``radiator``: one under the end wall of a ``wall`` ending.
+    """
+    scene, h, rng = kit.scene, kit.height, kit.scene.rng
+    if ending == "wall":
+        if radiator:
+            end = frame.facing_back(END_WALL_AHEAD_M, -half_width, half_width, h)
+            kit.textured_panel(end, half_width, 0.15, (1.0, 0.5), 0.08, "radiator", tx.radiator)
+        return
+    if ending == "doorway":
+        depth, width = ROOM_BEYOND_M
+        _door_wall(kit, frame, width / 2, kit.wall_tex)
+        left, right, far = _room_ahead(kit, frame, 0.0, depth, width / 2, h, kit.wall_tex,
+                                       WALL_TILE_M)
+        near = frame.facing_ahead(0.0, -width / 2, width / 2, h)
+        far_decor(far)
+        kit.textured_panel(left, left.length * 0.55, 0.0, (0.9, 1.9), 0.3, "bookshelf",
+                           lambda: tx.bookshelf(rng, rows=456, cols=216))
+        kit.textured_panel(right, right.length * 0.5, 0.8, (1.6, 1.3), POSTER_DEPTH_M,
+                           "window", lambda: tx.window_view(rng))
+        kit.poster(near, near.length * 0.15, width=0.6)
+        table = scene.material("table", scene.procedural("table_wood", lambda: tx.wood(
+            rng, (128, 256), (170, 130, 90))), repeat=(1.0, 1.0))
+        frame.box(scene, "table", depth * 0.5, -width / 2 + 0.6, 0.72, (0.6, 0.35, 0.03), table)
+        for du in (-0.5, 0.5):
+            for dv in (-0.28, 0.28):
+                frame.box(scene, "table_leg", depth * 0.5 + du, -width / 2 + 0.6 + dv, 0.35,
+                          (0.025, 0.025, 0.35), kit.frame_mat)
+        kit.plant(frame.at(depth - 0.45, width / 2 - 0.45))
+        _floor_and_ceiling_ahead(kit, frame, -DOORWAY_WALL_M, depth, width / 2, h)
+        _panel_lights(kit, frame, [(depth / 2, 0.0)], h)
+        return
+    if ending == "open":
+        depth, width = OPEN_HALL_M
+        hh, u0, w2 = OPEN_HALL_HEIGHT_M, OPEN_AHEAD_M, width / 2
+        hall_tex = scene.procedural("hall_wall", lambda: tx.painted_wall(
+            rng, paint=(214, 216, 222), wainscot=(96, 100, 110), skirting=(60, 60, 64),
+            height_m=hh, width_m=2.0, dado_m=1.2))
+        inner = half_width + WALL_THICKNESS_M  # the pieces' boxes reach back to the side walls
+        for v0, v1 in ((inner, w2), (-w2, -inner)):
+            kit.wall(frame.facing_ahead(u0, v0, v1, hh), hall_tex, 2.0)
+        transom = _plain(kit, "transom", (214, 216, 222))
+        frame.box(scene, "transom", u0 - WALL_THICKNESS_M / 2, 0.0, (h + hh) / 2,
+                  (WALL_THICKNESS_M / 2, inner, (hh - h) / 2), transom, obstacle=False)
+        left, right, far = _room_ahead(kit, frame, u0, depth, w2, hh, hall_tex, 2.0)
+        far_decor(far)
+        for wall in (left, right):
+            kit.poster(wall, wall.length * 0.3, width=0.9)
+        _floor_and_ceiling_ahead(kit, frame, u0 - WALL_THICKNESS_M, u0 + depth, w2, hh)
+        _panel_lights(kit, frame, [(u0 + du, dv) for du in (3.0, 7.0, 11.0)
+                                   for dv in (-4.0, 0.0, 4.0)], hh)
+        return
+
+
 def _terrazzo(scene: _Scene) -> str:
     rng = scene.rng
     image = tx.terrazzo_tiles(rng, [(200, 190, 172), (172, 162, 148)])
@@ -784,7 +1051,9 @@ def _build_hallway(scene: _Scene) -> tuple[F64Array, str]:
     rng = scene.rng
     route = _Route().straight(HALLWAY_LENGTH_M)
     w, h = CORRIDOR_WIDTH_M / 2, CORRIDOR_HEIGHT_M
-    x0, x1 = -HALL_BEHIND_M, HALLWAY_LENGTH_M + HALL_BEYOND_M
+    ending, frame = scene.ending, _EndFrame.of(route)
+    stop = _walls_stop(ending, HALL_BEYOND_M)
+    x0, x1 = -HALL_BEHIND_M, HALLWAY_LENGTH_M + stop
     scene.centre, scene.extent = ((x0 + x1) / 2, 0.0), (x1 - x0) / 2 + 2
     scene.light = _indoor_lighting(scene.lighting)
     kit = _Indoor(scene, _indoor_style(rng), h)
@@ -796,7 +1065,10 @@ def _build_hallway(scene: _Scene) -> tuple[F64Array, str]:
         kit.wall(wall)
     exit_tex = scene.procedural("exit_wall", lambda: tx.exit_wall(
         rng, paint=kit.style.paint, height_m=h, width_m=CORRIDOR_WIDTH_M))
-    kit.wall(end, exit_tex, tile_m=CORRIDOR_WIDTH_M)
+    if ending in ("corridor", "wall"):
+        kit.wall(end, exit_tex, tile_m=CORRIDOR_WIDTH_M)
+    if ending != "corridor":
+        kit.cull = _cull_past(frame, (left, right), stop)
 
     def along(wall: _Wall, x: float) -> float:  # corridor x -> distance along the wall
         return wall.s_of((x, 0.0))
@@ -818,6 +1090,14 @@ def _build_hallway(scene: _Scene) -> tuple[F64Array, str]:
     kit.bin((9.0 + jitter(), -w + 0.25))
     kit.floor_and_ceiling(scene.centre, ((x1 - x0) / 2, w), _terrazzo(scene), 2 * FLOOR_TILE_M,
                           _lights_along((x0, 0.0), (x1, 0.0), LIGHT_PITCH_M, 1.0))
+    if ending != "corridor":
+        kit.cull = None
+
+        def exit_doors(wall: _Wall) -> None:  # the glazed exit doors across the room or hall
+            mat = scene.material("exit_doors", exit_tex)
+            kit.panel(wall, wall.length / 2, 0.0, (CORRIDOR_WIDTH_M, h), POSTER_DEPTH_M, mat,
+                      "exit_doors")
+        _indoor_ending(kit, frame, ending, w, exit_doors, radiator=False)
     return route.waypoints(), (
         f"straight corridor {HALLWAY_LENGTH_M:g} m x {CORRIDOR_WIDTH_M:g} m x {h:g} m: doors "
         "every 3 m, radiators, dado panels and ceiling lights at fixed pitches, a blank stretch, "
@@ -832,8 +1112,10 @@ def _build_turn(scene: _Scene) -> tuple[F64Array, str]:
     r = TURN_RADIUS_M
     route = _Route().straight(TURN_LEG1_M - r).arc(90.0, r).straight(TURN_LEG2_M - r)
     w, h = CORRIDOR_WIDTH_M / 2, CORRIDOR_HEIGHT_M
+    ending, frame = scene.ending, _EndFrame.of(route)
+    stop = _walls_stop(ending, HALL_BEYOND_M)
     cx = TURN_LEG1_M  # x of the second leg's centreline
-    x0, y1 = -HALL_BEHIND_M, TURN_LEG2_M + HALL_BEYOND_M
+    x0, y1 = -HALL_BEHIND_M, TURN_LEG2_M + stop
     scene.centre, scene.extent = ((x0 + cx + w) / 2, (y1 - w) / 2), 9.0
     scene.light = _indoor_lighting(scene.lighting)
     kit = _Indoor(scene, _indoor_style(rng), h)
@@ -844,7 +1126,11 @@ def _build_turn(scene: _Scene) -> tuple[F64Array, str]:
     back = _Wall((x0, w), (x0, -w), h)
     end = _Wall((cx + w, y1), (cx - w, y1), h)
     for wall in (outer1, outer2, inner1, inner2, back, end):
-        kit.wall(wall)
+        if wall is not end or ending in ("corridor", "wall"):
+            kit.wall(wall)
+    if ending != "corridor":
+        kit.cull = _cull_past(frame, (outer2, inner2), stop)
+    board_wall = _far_wall(frame, ending, h) or end  # the notice board faces the route's end
     def jitter() -> float:
         return float(rng.uniform(-POSTER_JITTER_M, POSTER_JITTER_M))
 
@@ -866,7 +1152,7 @@ def _build_turn(scene: _Scene) -> tuple[F64Array, str]:
     kit.poster(inner2, inner2.s_of((0.0, 3.0 + jitter())), width=0.6)
     kit.notice(inner2, inner2.s_of((0.0, 4.6)), "LAB", (170, 50, 40))
     kit.door(inner2, inner2.s_of((0.0, 6.2)))
-    kit.notice_board(end, w)
+    kit.notice_board(board_wall, board_wall.length / 2)
     kit.poster(back, 1.0, width=0.6)
     kit.plant((cx + w - 0.4, -w + 0.4))
     half = ((cx + w - x0) / 2, (y1 + w) / 2)
@@ -874,6 +1160,9 @@ def _build_turn(scene: _Scene) -> tuple[F64Array, str]:
     lamps = (_lights_along((x0, 0.0), (cx, 0.0), LIGHT_PITCH_M, 1.0)
              + _lights_along((cx, w + 0.6), (cx, y1), LIGHT_PITCH_M, 0.8))
     kit.floor_and_ceiling(centre, half, _terrazzo(scene), 2 * FLOOR_TILE_M, lamps)
+    if ending != "corridor":
+        kit.cull = None
+        _indoor_ending(kit, frame, ending, w, lambda wall: None)
     return route.waypoints(), (
         f"L-shaped corridor, {TURN_LEG1_M:g} m then a 90 degree left turn (radius {r:g} m) "
         f"and {TURN_LEG2_M:g} m; doors, posters, a window ahead at the corner")
@@ -960,7 +1249,17 @@ def _build_tight(scene: _Scene) -> tuple[F64Array, str]:
     south = _Wall((rx0, ry0), (rx1, ry0), h)
     west = _Wall((rx0, ry1), (rx0, ry0), h)
     east = _Wall((rx1, ry0), (rx1, ry1), h)
-    for wall in (north, south, west, east):
+    ending, frame = scene.ending, _EndFrame.of(route)
+    room_x1 = rx1  # the room's far end, nearer in a wall or open ending
+    walls = [north, south, west, east]
+    if ending in ("wall", "open"):
+        stop = _walls_stop(ending, 0.0)
+        room_x1 = frame.at(stop, 0.0)[0]
+        walls = [_Wall((room_x1, ry1), (rx0, ry1), h), west, _Wall((rx0, ry0), (room_x1, ry0), h)]
+        if ending == "wall":
+            walls.append(_Wall((room_x1, ry0), (room_x1, ry1), h))
+        kit.cull = _cull_past(frame, (north, south, east), stop)
+    for wall in walls:
         kit.wall(wall)
     kit.textured_panel(east, 2.6, 0.0, (1.0, 2.0), 0.3, "bookshelf", lambda: tx.bookshelf(rng))
     kit.textured_panel(east, 1.2, 0.85, (1.5, 1.0), 0.03, "whiteboard", lambda: tx.whiteboard(rng))
@@ -1003,9 +1302,9 @@ def _build_tight(scene: _Scene) -> tuple[F64Array, str]:
                    seat_mats[(k + 1) % len(seat_mats)], frame_mat)
         else:
             _carton(scene, outer, float(rng.uniform(0.35, 0.6)), carton)
-    # clutter at the start and the end of the course
-    for k, (s, side) in enumerate(((0.3, 1.0), (0.3, -1.0), (route_length(dense) - 0.2, 1.0),
-                                   (route_length(dense) - 0.2, -1.0))):
+    # clutter at the start and the end of the course (before a doorway's wall)
+    end_s = route_length(dense) - (0.9 if ending == "doorway" else 0.2)
+    for k, (s, side) in enumerate(((0.3, 1.0), (0.3, -1.0), (end_s, 1.0), (end_s, -1.0))):
         (px, py), heading = route.point_at(s)
         normal = (-math.sin(heading) * side, math.cos(heading) * side)
         half = (float(rng.uniform(0.18, 0.3)), float(rng.uniform(0.18, 0.3)))
@@ -1019,8 +1318,27 @@ def _build_tight(scene: _Scene) -> tuple[F64Array, str]:
             _chair(scene, chair, seat_mats[(k + 2) % len(seat_mats)], frame_mat)
     floor = scene.procedural("parquet", lambda: tx.parquet(rng))
     lamps = [(x, y) for x in (0.0, 2.4, 4.8) for y in (-1.2, 1.2)]
-    kit.floor_and_ceiling(scene.centre, ((rx1 - rx0) / 2, (ry1 - ry0) / 2), floor,
-                          PARQUET_REPEAT_M, lamps)
+    if ending == "corridor":
+        kit.floor_and_ceiling(scene.centre, ((rx1 - rx0) / 2, (ry1 - ry0) / 2), floor,
+                              PARQUET_REPEAT_M, lamps)
+    else:
+        if ending == "doorway":  # the last row of lights moves past the door wall
+            lamps = [(x + 0.8 if x > 4.0 else x, y) for x, y in lamps]
+        kit.floor_and_ceiling(((rx0 + room_x1) / 2, (ry0 + ry1) / 2),
+                              ((room_x1 - rx0) / 2, (ry1 - ry0) / 2), floor, PARQUET_REPEAT_M,
+                              lamps)
+        kit.cull = None
+        half_width = (ry1 - ry0) / 2
+        if ending == "doorway":  # the room goes on behind the door wall
+            _door_wall(kit, frame, half_width, kit.wall_tex)
+        else:
+            _indoor_ending(kit, frame, ending, half_width, lambda wall: None)
+        if ending == "wall":
+            end = walls[-1]
+            kit.textured_panel(end, half_width, 0.85, (1.5, 1.0), 0.03, "whiteboard",
+                               lambda: tx.whiteboard(rng))
+            kit.textured_panel(end, half_width + 1.6, 0.0, (1.0, 2.0), 0.3, "bookshelf",
+                               lambda: tx.bookshelf(rng))
     return route.waypoints(), (
         f"slalom of {route_length(dense):.1f} m between chairs and boxes in a furnished room "
         f"(turn radius {TIGHT_RADIUS_M:g} m, clearance >= {MIN_CLEARANCE_M:g} m)")
@@ -1138,8 +1456,8 @@ def _vegetation(scene: _Scene, route: _Route, mats: _OutdoorMaterials) -> None:
     for s, lateral in SECOND_HALF_TREES:
         _tree(scene, _beside(route, s, lateral + float(rng.uniform(-1.0, 1.0)))[0], mats,
               scale=float(rng.uniform(0.9, 1.3)))
-    for _ in range(END_TREES):  # a grove ahead of the end of the route
-        s = total + float(rng.uniform(8.0, 30.0))
+    for _ in range(END_TREES):  # a grove ahead of the end of the route (further: open ending)
+        s = total + float(rng.uniform(8.0, 30.0)) + GROVE_SHIFT_M[scene.ending]
         (x, y), h = route.point_at(total)
         lateral = float(rng.uniform(-14.0, 14.0))
         xy = (x + (s - total) * math.cos(h) - lateral * math.sin(h),
@@ -1275,6 +1593,62 @@ def _shadow_decals(scene: _Scene, azimuth_deg: float, elevation_deg: float) -> N
             scene.decal(kind, centre, half, yaw, mat)
 
 
+def _outdoor_ending(scene: _Scene, frame: _EndFrame) -> None:
+    """A garden wall across the path (``wall``), a garden gate (``doorway``) or a plaza."""
+    rng = scene.rng
+    if scene.ending == "open":
+        length, width = PLAZA_M
+        tex = scene.texture("plaza", tx.concrete_slab(rng, length_m=3.0, width_m=3.0),
+                            tx.PHOTOS["gravel"].credit("plaza", "lightened into paving slabs "
+                                                       "(procedural joints and stains)"))
+        mat = scene.material("plaza", tex, repeat=(1 / 3.0, 1 / 3.0), uniform=True,
+                             specular=0.1)
+        top = WALKWAY_TOP_M / 2  # under the walkway's slabs where the two overlap
+        frame.box(scene, "plaza", length / 2 - 2.0, 0.0, top / 2,
+                  (length / 2, width / 2, top / 2), mat, obstacle=False)
+        return
+    wall_w, wall_h, thick = GARDEN_WALL_M
+    tex = scene.texture("garden_wall", tx.brick_wall(
+        rng, dark=(104, 46, 32), light=(200, 168, 146), width_m=2.4, height_m=wall_h),
+        tx.PHOTOS["brick"].credit("garden_wall", "tinted, with a procedural coping"))
+    stone = scene.material("stone", rgba=(0.72, 0.7, 0.66, 1.0), specular=0.05)
+    gate = scene.ending == "doorway"
+    u = -thick / 2 if gate else END_WALL_AHEAD_M + thick / 2  # the wall's centre line
+    inner = GATE_WIDTH_M / 2 + GATE_PILLAR_M[0] if gate else -wall_w / 2
+    pieces = ((inner, wall_w / 2), (-wall_w / 2, -inner)) if gate else ((-wall_w / 2, wall_w / 2),)
+    yaw = frame.heading + math.pi / 2
+    for v0, v1 in pieces:
+        span = v1 - v0
+        mat = scene.material(f"garden_wall_x{_fmt(span / 2.4)}", tex, repeat=(span / 2.4, 1.0),
+                             specular=0.05)
+        v = (v0 + v1) / 2
+        frame.box(scene, "garden_wall", u, v, wall_h / 2, (thick / 2, span / 2, wall_h / 2), mat)
+        frame.box(scene, "coping", u, v, wall_h + 0.04, (thick / 2 + 0.04, span / 2, 0.04), stone,
+                  obstacle=False)
+        scene.casters.append(_Caster("block", (*frame.at(u, v), 0.0),
+                                     (span / 2, thick / 2, wall_h), yaw))
+    if not gate:
+        return
+    side, tall = GATE_PILLAR_M
+    for sign in (1.0, -1.0):
+        v = sign * (GATE_WIDTH_M / 2 + side / 2)
+        frame.box(scene, "gate_pillar", u, v, tall / 2, (side / 2 + 0.05, side / 2, tall / 2),
+                  stone)
+        frame.box(scene, "pillar_cap", u, v, tall + 0.08, (side / 2 + 0.1, side / 2 + 0.05, 0.08),
+                  stone, obstacle=False)
+        scene.casters.append(_Caster("block", (*frame.at(u, v), 0.0),
+                                     (side / 2, side / 2 + 0.05, tall), yaw))
+    water = scene.material("water", rgba=(0.3, 0.45, 0.55, 1.0), specular=0.6, shininess=0.8)
+    centre = frame.at(FOUNTAIN_AHEAD_M, 0.0)
+    r = FOUNTAIN_RADIUS_M
+    scene.geom("fountain", "cylinder", (*centre, 0.225), (r, 0.225), stone, obstacle=True)
+    scene.geom("water", "cylinder", (*centre, 0.44), (r - 0.12, 0.02), water)
+    scene.geom("fountain_column", "cylinder", (*centre, 1.0), (0.18, 0.6), stone)
+    scene.geom("fountain_bowl", "cylinder", (*centre, 1.6), (0.5, 0.06), stone)
+    scene.casters.append(_Caster("column", (*centre, 0.0), (r, 0.45, 0.0)))
+    scene.casters.append(_Caster("column", (*centre, 0.0), (0.5, 1.66, 0.0)))
+
+
 LEAF_PALETTES = (((22, 58, 18), (110, 160, 60)), ((30, 66, 30), (130, 170, 80)),
                  ((40, 60, 20), (150, 150, 60)))
 SHRUB_PALETTES = (((16, 46, 16), (80, 130, 50)), ((28, 50, 24), (120, 140, 70)))
@@ -1320,6 +1694,8 @@ def _build_outdoor(scene: _Scene) -> tuple[F64Array, str]:
     for k, spec in enumerate(BUILDINGS):
         _building(scene, route, spec, k)
     _furniture(scene, route, mats)
+    if scene.ending != "corridor":
+        _outdoor_ending(scene, _EndFrame.of(route))
     if scene.light.shadow_decals:
         _shadow_decals(scene, *AFTERNOON_SUN)
     return way, (

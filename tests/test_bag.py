@@ -27,6 +27,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from gisthoming import cli
 from gisthoming.bag import BagSource, split_spec  # registers bag:
+from gisthoming.config import Config
 from gisthoming.errors import SourceError
 from gisthoming.imagemsg import decode_compressed, decode_raw, encode_raw
 from gisthoming.routefile import load_route
@@ -302,10 +303,13 @@ def teach_bag(synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 def test_teacher_fed_by_a_bag_equals_teaching_from_frames(
     teach_bag: Path, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
 ) -> None:
-    direct = Teacher()
+    # The angle rule alone: the length bounds are metres with the bag's speeds, frames without.
+    angle_only = Config().replace(**{"teach.segment_m": (0.0, 0.0),
+                                     "teach.segment_frames": (0, 0)})
+    direct = Teacher(angle_only)
     for image in synthetic_runs[0].frames:
         direct.add(image)
-    teacher = Teacher()
+    teacher = Teacher(angle_only)
     with open_source(f"bag:{teach_bag}") as source:
         for f in source:
             teacher.add(f.image, timestamp=f.timestamp, forward_speed=f.forward_speed,

@@ -223,7 +223,7 @@ def test_teach_prints_segments_and_bytes(
     assert len(segments) == 3 and all(1 <= s <= N_FRAMES for s in segments)
     wrote = next(line for line in text.splitlines() if line.startswith("wrote "))
     assert f"wrote {out}: {out.stat().st_size} bytes" in wrote
-    assert "(3 paths, float16)" in wrote
+    assert "(3 paths, q8)" in wrote
     assert result.stderr == ""  # -q: no progress bar
     assert listing(out.parent) == ["r.route"]  # no temporary file left next to it
 
@@ -233,7 +233,7 @@ def test_info_text(route: Path, default_info: dict[str, Any]) -> None:
     assert text.startswith(f"route {route}\n")
     assert f"({N_FRAMES} frames, 320x240)" in text
     assert "paths           3 (window centres at -75, 0, 75 px)" in text
-    assert f"{route.stat().st_size} bytes" in text and "(float16)" in text
+    assert f"{route.stat().st_size} bytes" in text and "(q8)" in text
     assert "segments        " + ", ".join(map(str, default_info["segments"])) in text
     assert "heading         templates of 20 columns, 1600 floats" in text
     assert "motion          not recorded" in text
@@ -253,8 +253,51 @@ def test_info_json(
     assert info["bytes_per_segment"] == pytest.approx(info["bytes"] / (sum(segments) / 3))
     assert info["n_frames"] == N_FRAMES and info["input_size"] == [320, 240]
     assert info["path_offsets_px"] == [-75, 0, 75]
-    assert info["storage"] == "float16" and info["motion_known"] is False
+    assert info["storage"] == "q8" and info["motion_known"] is False
     assert info["metadata"]["source"].startswith("image folder ")
+
+
+def test_info_without_motion_knows_no_distance(route: Path, default_info: dict[str, Any]
+                                               ) -> None:
+    """A route of image files records no speeds: no per-metre figures, and the text says so."""
+    info, segments = default_info, default_info["segments"]
+    assert info["length_m"] is None
+    assert info["segments_per_m"] is None and info["bytes_per_m"] is None
+    assert info["frames_per_segment"] == [round(N_FRAMES / s, 2) for s in segments]
+    assert info["mean_frames_per_segment"] == round(N_FRAMES / (sum(segments) / 3), 2)
+    text = ok(run_cli("info", route)).stdout
+    assert "per metre       taught distance unknown" in text
+
+
+def test_info_reports_storage_per_metre_of_a_route_with_speeds(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    from gisthoming.routefile import save_route
+    from gisthoming.teach import Teacher
+
+    teacher = Teacher(Config())
+    n, dt, speed = 12, 0.2, 0.5
+    for k, frame in enumerate(synthetic_runs[0].frames[:n]):
+        teacher.add(frame, timestamp=k * dt, forward_speed=speed, turn_rate=0.0)
+    out = tmp_path / "speeds.route"
+    n_bytes = save_route(teacher.finish({"source": "test"}), out)
+    info = info_json(out, capsys)
+    segments = info["segments"]
+    assert info["bytes"] == n_bytes == out.stat().st_size
+    assert info["length_m"] == pytest.approx((n - 1) * dt * speed)
+    assert info["bytes_per_m"] * info["length_m"] == pytest.approx(n_bytes)
+    mean_segments = sum(segments) / len(segments)
+    assert info["segments_per_m"] == pytest.approx(mean_segments / info["length_m"])
+    assert info["bytes_per_segment"] * info["segments_per_m"] == pytest.approx(
+        info["bytes_per_m"])
+    assert info["mean_frames_per_segment"] == pytest.approx(n / mean_segments, abs=0.005)
+    text = ok(run_main(capsys, "info", out)).stdout
+    line = next(x for x in text.splitlines() if x.startswith("  per metre       "))
+    assert line == (
+        f"  per metre       {info['segments_per_m']:.2f} segments, "
+        f"{info['bytes_per_m'] / 1024:.2f} KB (taught distance {info['length_m']:.2f} m)"
+    )
 
 
 def test_repeat_writes_one_json_object_per_frame(
@@ -345,9 +388,13 @@ def test_repeat_config_thesis_and_safety(route: Path, folders: tuple[Path, Path]
     log = tmp_path / "strict.jsonl"
     ok(run_cli("repeat", route, folders[0], "--config", cfg, "--jsonl", log, "-q"))
     records = [json.loads(line) for line in log.read_text(encoding="utf-8").splitlines()]
-    assert {r["action"] for r in records} <= {"lost", "finished"}
-    assert any(r["action"] == "lost" for r in records)
-    assert all(r["linear_velocity"] == 0 and r["angular_velocity"] == 0 for r in records)
+    # Only a frame as decisive as when taught (confidence 1, e.g. a keyframe's own frame)
+    # reaches min_confidence 1.
+    driven = [r for r in records if r["action"] not in ("lost", "finished")]
+    assert all(r["action"] == "drive" and r["confidence"] == 1.0 for r in driven)
+    assert sum(r["action"] == "lost" for r in records) > len(records) // 2
+    assert all(r["linear_velocity"] == 0 and r["angular_velocity"] == 0
+               for r in records if r["action"] == "lost")
     thesis = json.loads(ok(run_cli("repeat", route, folders[0], "--thesis", "--json-summary",
                                    "-q")).stdout)
     assert thesis["localization"].startswith("local window")
@@ -362,14 +409,14 @@ def test_repeat_config_thesis_and_safety(route: Path, folders: tuple[Path, Path]
 @pytest.mark.parametrize(
     ("options", "expect"),
     [
-        (["--storage", "q8"], {"storage": "q8"}),
+        (["--storage", "float16"], {"storage": "float16"}),
         (["--storage", "float32"], {"storage": "float32"}),
         (["--paths=-100,0,100"], {"path_offsets_px": [-100, 0, 100], "paths": 3}),
         (["--paths", "0"], {"path_offsets_px": [0], "paths": 1}),
         (["--threshold", "0.3"], {"threshold_rad": 0.3}),
         (["--components", "1"], {"n_components": 1}),
     ],
-    ids=["q8", "float32", "paths-eq", "one-path", "threshold", "components"],
+    ids=["float16", "float32", "paths-eq", "one-path", "threshold", "components"],
 )
 def test_teach_options_change_info(
     options: list[str], expect: dict[str, Any], folders: tuple[Path, Path],
@@ -386,12 +433,9 @@ def test_teach_options_change_info(
     assert info["bytes"] == out.stat().st_size
     assert f"({info['paths']} paths, {info['storage']})" in result.stdout
     default_bytes = default_info["bytes"]
-    if "storage" in expect:  # float16 is the default; q8 is smaller, float32 larger
+    if "storage" in expect:  # q8 is the default; float16 is larger, float32 larger still
         assert teach_cfg["storage"] == expect["storage"]
-        if expect["storage"] == "q8":
-            assert info["bytes"] < 0.75 * default_bytes
-        else:
-            assert info["bytes"] > 1.5 * default_bytes
+        assert info["bytes"] > (2.5 if expect["storage"] == "float32" else 1.4) * default_bytes
     if "threshold_rad" in expect:  # a coarser threshold makes fewer, longer segments
         assert all(s < d for s, d in zip(info["segments"], default_info["segments"], strict=True))
     if "n_components" in expect:
@@ -636,20 +680,20 @@ def bad_routes(route: Path, folders: tuple[Path, Path],
     (root / "truncated.route").write_bytes(data[: len(data) // 2])
     (root / "image.route").write_bytes((folders[0] / "frame_0.png").read_bytes())
     rebuild_route(route, root / "current.route")
-    rebuild_route(route, root / "v3.route", format_version=3)
+    rebuild_route(route, root / "v4.route", format_version=4)
     return {
         "missing": root / "missing.route",
         "truncated": root / "truncated.route",
         "image": root / "image.route",
         "current": root / "current.route",
-        "v3": root / "v3.route",
+        "v4": root / "v4.route",
     }
 
 
 def test_rebuilt_route_with_the_current_format_version_still_loads(
     bad_routes: dict[str, Path],
 ) -> None:
-    """Control for the version-3 case: the rebuild itself keeps the file valid."""
+    """Control for the version-4 case: the rebuild itself keeps the file valid."""
     assert info_json(bad_routes["current"])["paths"] == 3
 
 
@@ -660,7 +704,7 @@ def test_rebuilt_route_with_the_current_format_version_still_loads(
         ("missing", "no such route file"),
         ("truncated", "truncated or corrupt"),
         ("image", "not a gisthoming route file"),
-        ("v3", "upgrade gisthoming"),
+        ("v4", "upgrade gisthoming"),
     ],
 )
 def test_bad_route_files(
@@ -674,8 +718,8 @@ def test_bad_route_files(
     run = run_cli if case == "truncated" else functools.partial(run_main, capsys)
     line = assert_user_error(run(*args), mentions=mentions)
     assert str(path) in line
-    if case == "v3":
-        assert "format version 3" in line
+    if case == "v4":
+        assert "format version 4" in line
     assert listing(tmp_path) == []  # no log written
 
 
@@ -1068,7 +1112,7 @@ def test_info_prints_metadata_as_printable_text(route: Path, tmp_path: Path,
     text = ok(run_main(capsys, "info", evil)).stdout
     assert "\x1b" not in text and "\u202e" not in text and "\x07" not in text
     assert r"taught from     folder \x1b[2J\x1b]0;owned\x07 \u202eexe.gpj\nsecond line (" in text
-    assert len(text.splitlines()) == 10
+    assert len(text.splitlines()) == 11
     data = info_json(evil, capsys)  # JSON keeps the value as it is
     assert data["metadata"]["source"] == source
 

@@ -31,7 +31,7 @@ def test_defaults_are_table_4_1() -> None:
     assert c.gist.n_cells == 24
     assert c.gist.size == 480
     assert c.teach.n_components == 2
-    assert c.teach.threshold_rad == 0.1
+    assert c.thesis().teach.threshold_rad == 0.1  # the default, 0.25, is bounded by length
     assert c.teach.window == (300, 200)
     assert c.teach.n_paths == 3
     # Localization window [i - 1, i + 4]: 1 behind, 4 ahead.
@@ -94,7 +94,7 @@ def test_heading_defaults_are_the_improvements() -> None:
         ("repeat.fusion", "mean"),
         ("repeat.fusion", "weighted_median"),
         ("repeat.heading_similarity", "ncc"),
-        ("repeat.finish_segments", -1),
+        ("repeat.finish_distance_m", -1.0),
         ("repeat.localization", "path"),
         ("repeat.align_px", -1),
         ("repeat.view_spread_rad", 0.0),
@@ -167,7 +167,7 @@ def test_round_trip() -> None:
 def test_to_dict_is_json_ready() -> None:
     d = Config().to_dict()
     assert set(d) == {"image", "gist", "teach", "repeat", "control", "safety"}
-    assert d["teach"]["threshold_rad"] == 0.1
+    assert d["teach"]["threshold_rad"] == 0.25
     json.dumps(d, allow_nan=False)
 
 
@@ -183,7 +183,7 @@ def test_replace() -> None:
     base = Config()
     c = base.replace(**{"teach.threshold_rad": 0.2})
     assert c.teach.threshold_rad == 0.2
-    assert base.teach.threshold_rad == 0.1  # frozen, not changed in place
+    assert base.teach.threshold_rad == 0.25  # frozen, not changed in place
     assert c.image == base.image and c.gist == base.gist and c.repeat == base.repeat
     two = base.replace(**{"repeat.window_ahead": 6, "control.max_angular": 1.0})
     assert two.repeat.window_ahead == 6 and two.control.max_angular == 1.0
@@ -227,7 +227,6 @@ def test_thesis_switches_every_improvement_off() -> None:
         section, name = key.split(".")
         assert getattr(getattr(thesis, section), name) == value
         assert getattr(getattr(cfg, section), name) != value  # the default is the improvement
-    assert thesis.teach.threshold_rad == cfg.teach.threshold_rad  # Table 4.1 is shared
     with pytest.raises(ConfigError, match=r"control\.feedforward"):
         Config.from_dict({"control": {"feedforward": "sometimes"}})
 
@@ -302,7 +301,7 @@ def dataclasses_replace(obj, **changes):  # type: ignore[no-untyped-def]
         ("repeat.window_ahead", 1001),
         ("repeat.window_behind", 10**20),
         ("repeat.align_px", 4097),
-        ("repeat.finish_segments", 100_001),
+        ("repeat.finish_distance_m", 1001.0),
         ("control.gain", 10**400),
     ],
 )

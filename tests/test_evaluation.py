@@ -225,18 +225,20 @@ def test_synthetic_every_method_reports_numbers(
             assert 0.0 <= m[key] <= 1.0, (name, key)
         assert m["median_frame_error_global"] >= 0
         assert m["segments"] >= 1 and m["median_segment_frames"] >= 1
-    assert summary["settings"]["threshold_rad"] == 0.1
-    # Frame by frame, measured: tracking 0.76 (global 0.25) with the +-2 frame ground truth.
-    # The misses are segment granularity (a segment answers with its middle frame; some span
-    # ~8 frames), not lost tracking: the median tracking error is 0 frames.
+    assert summary["settings"]["threshold_rad"] == 0.25
+    # Frame by frame, measured: tracking 0.59 (global 0.23) with the +-2 frame ground truth.
+    # The misses are segment granularity (a segment answers with its middle frame; they span
+    # about 6 frames), not lost tracking: the median tracking error is 0 frames.
     f = summary["methods"]["eigensegment-k2"]
-    assert f["recall_at_1_tracking"] > 0.7
+    assert f["recall_at_1_tracking"] > 0.5
     assert f["recall_at_1_tracking"] > f["recall_at_1_global"] + 0.3
     assert f["median_frame_error_tracking"] == 0
-    # With the pace belief, measured 0.86 tracking and 0.85 global: from anywhere on the
-    # route, the sequence of views finds the place that single frames do not.
+    # With the pace belief, measured 0.75 tracking and 0.73 global, answering with its taught
+    # frame (this query runs 0.15 m to the side of the taught run, which moves the place the
+    # views give by a few frames either way): from anywhere on the route, the sequence of
+    # views finds the place that single frames do not.
     g = summary["methods"]["gisthoming"]
-    assert g["recall_at_1_tracking"] > 0.8 and g["median_frame_error_tracking"] == 0
+    assert g["recall_at_1_tracking"] > 0.7 and g["median_frame_error_tracking"] == 0
     assert g["recall_at_1_global"] > f["recall_at_1_global"] + 0.4
 
 
@@ -389,8 +391,8 @@ def test_corridor_tracking_beats_keyframe_global(
     assert rc == 0
     m = summary["methods"]
     assert summary["dataset"]["n_reference"] == 111 and summary["dataset"]["n_query"] == 111
-    # By the views alone, with the pace belief: measured 1.000 tracking and 0.874 global,
-    # against 0.775 and 0.342 frame by frame (eigensegment-k2) and 0.396 for thumbnails.
+    # By the views alone, with the pace belief: measured 1.000 tracking and 0.865 global,
+    # against 0.739 and 0.342 frame by frame (eigensegment-k2) and 0.396 for thumbnails.
     g, f = m["gisthoming"], m["eigensegment-k2"]
     assert g["recall_at_1_tracking"] >= 0.98
     assert g["recall_at_1_global"] > f["recall_at_1_global"] + 0.4

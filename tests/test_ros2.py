@@ -444,7 +444,7 @@ def test_parameters_at_start_and_at_run_time(harness: Callable[..., Harness],
                               **{"control.gain": 2, "teach.threshold_rad": 0.3}))
     node = h.node
     assert node.config.control.gain == 2.0  # an integer is fine for a float parameter
-    assert node.config.teach.threshold_rad == 0.1  # fixed by the route (warned and ignored)
+    assert node.config.teach.threshold_rad == 0.25  # the route's own (0.3 warned and ignored)
     ok = node.set_parameters([Parameter("control.max_angular", value=0.4)])[0]
     assert ok.successful and node.repeater is not None
     assert node.repeater.config.control.max_angular == 0.4

@@ -218,7 +218,7 @@ def test_file_is_readable_without_gisthoming(saved: tuple[Route, Path]) -> None:
         assert zf.namelist()[0] == "gisthoming-route.json"
         assert all(i.compress_type == zipfile.ZIP_DEFLATED for i in zf.infolist())
         header = json.loads(zf.read("gisthoming-route.json"))
-        assert header["format"] == "gisthoming-route" and header["format_version"] == 2
+        assert header["format"] == "gisthoming-route" and header["format_version"] == 3
         assert header["header_sha256"] == canonical_sha(header)
         assert header["created"].endswith("Z")
         assert [p["n_segments"] for p in header["paths"]] == list(SEGMENTS)
@@ -383,18 +383,48 @@ def test_reads_format_version_1(tmp_path: Path) -> None:
     loaded = rf.load_route(old)
     assert loaded.config.teach.heading_columns == 0
     assert_paths_close(route, loaded, atol=0.0)
-    # A version-2 file that lacks the heading arrays its configuration promises is corrupt.
+    # A file that lacks the heading arrays its configuration promises is corrupt.
     bad = tmp_path / "bad.route"
     edit_header(src, bad, lambda h: h["config"]["teach"].update(heading_columns=20))
+    assert_load_fails(bad, "layout heading 'none'")
+
+    def to_v2(h: dict[str, Any]) -> None:
+        h["format_version"] = 2
+        h["config"]["teach"]["heading_columns"] = 20
+        del h["layout"]
+
+    edit_header(src, bad, to_v2)
     assert_load_fails(bad, "array list does not match")
+
+
+def test_reads_format_version_2(tmp_path: Path) -> None:
+    """A version-2 file (per-path heading templates, no frame coefficients, each path
+    segmented on its own) loads, its configuration saying how it was segmented."""
+    route = make_route("float16")
+    assert all(p.frame_coefficients is None for p in route.paths)
+    src, old = tmp_path / "new.route", tmp_path / "v2.route"
+    rf.save_route(route, src)
+    assert rf.read_header(src)["layout"]["heading"] == "per_path"
+
+    def to_v2(h: dict[str, Any]) -> None:
+        h["format_version"] = 2
+        del h["layout"]
+        for key in ("shared_segments", "segment_m", "segment_frames"):
+            del h["config"]["teach"][key]
+
+    edit_header(src, old, to_v2)
+    loaded = rf.load_route(old)
+    assert_paths_close(route, loaded, atol=1e-3)
+    t = loaded.config.teach
+    assert (t.shared_segments, t.segment_m, t.segment_frames) == (False, (0.0, 0.0), (0, 0))
 
 
 def test_newer_format_version(saved: tuple[Route, Path]) -> None:
     _, path = saved
-    bad = path.with_name("v3.route")
-    edit_header(path, bad, lambda h: h.update(format_version=3))
+    bad = path.with_name("v4.route")
+    edit_header(path, bad, lambda h: h.update(format_version=4))
     err = assert_load_fails(bad, "newer")
-    assert "format version 3; this one reads 2" in str(err) and "upgrade" in str(err)
+    assert "format version 4; this one reads 3" in str(err) and "upgrade" in str(err)
     with pytest.raises(RouteFileError, match="newer"):
         rf.read_header(bad)
 
@@ -918,3 +948,37 @@ def test_unwritable_folder_error_names_the_target_and_folder(unwritable_folder: 
     assert message == (f"cannot write route file {target}: cannot create a file in folder "
                        f"{unwritable_folder} (Permission denied)")
     assert ".tmp" not in message
+
+
+@pytest.mark.parametrize("storage", ["float32", "q8"])
+def test_shared_segments_store_one_heading_template_per_segment(
+    tmp_path: Path, storage: str, synthetic_runs: Any
+) -> None:
+    """A route whose paths share their segments stores one heading template per segment for
+    the union of the paths' windows, and each taught frame's coefficients; both come back."""
+    from gisthoming.gistmaps import normalize_descriptors
+    from gisthoming.teach import teach
+
+    config = Config().replace(**{"teach.storage": storage})
+    route = teach(synthetic_runs[0].frames, config)
+    path = tmp_path / "shared.route"
+    n_bytes = rf.save_route(route, path)
+    header = rf.read_header(path)
+    assert header["layout"] == {"heading": "union", "union_columns": 30,
+                                "frame_coefficients": True}
+    assert "heading/union" in header["arrays"]
+    assert not any(name.endswith("heading_keyframes") for name in header["arrays"])
+    loaded = rf.load_route(path)
+    g, c = config.gist, config.teach.heading_columns
+    tol = 1e-5 if storage == "float32" else 0.02
+    for a, b in zip(route.paths, loaded.paths, strict=True):
+        assert a.heading_keyframes is not None and b.heading_keyframes is not None
+        np.testing.assert_allclose(
+            normalize_descriptors(b.heading_keyframes, g.n_filters, c, g.grid[1]),
+            normalize_descriptors(a.heading_keyframes, g.n_filters, c, g.grid[1]), atol=tol)
+        np.testing.assert_allclose(np.linalg.norm(b.heading_keyframes, axis=1), 1.0, atol=1e-5)
+        assert a.frame_coefficients is not None and b.frame_coefficients is not None
+        np.testing.assert_allclose(b.frame_coefficients, a.frame_coefficients, atol=2e-3)
+    s = route.paths[0].n_segments
+    assert header["arrays"]["heading/union"]["shape"] == [s, g.n_filters * 30 * g.grid[1]]
+    assert n_bytes == path.stat().st_size

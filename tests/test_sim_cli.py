@@ -67,7 +67,8 @@ def test_simulate_a_user_world_end_to_end(world: tuple[Path, Path], tmp_path: Pa
     assert summary["scenario"] == "corridor" and summary["trials"] == 2
     assert summary["success_rate"] == 1.0
     assert summary["cross_track_max_m"] < 0.6
-    assert summary["route_bytes"] == (out / "c.route").stat().st_size
+    # --save-route writes the route again: its size may differ by a few bytes
+    assert summary["route_bytes"] == pytest.approx((out / "c.route").stat().st_size, abs=64)
     assert sorted(p.name for p in out.iterdir()) == ["c.route", "dash.mp4", "res.json",
                                                      "top.png"]
     video = cv2.VideoCapture(str(out / "dash.mp4"))
@@ -177,3 +178,37 @@ def test_bad_input_is_one_line(world: tuple[Path, Path], extra: list[str], messa
     assert err.startswith("gisthoming: error:") and message in err
     assert len(err.strip().splitlines()) == 1
     assert time.perf_counter() - start < 5  # refused before teaching anything
+
+
+def test_route_storage_and_where_each_repeat_finished_are_reported(
+        world: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    xml, route = world
+    out = tmp_path / "res.json"
+    code = main(["simulate", "--world", str(xml), "--route", str(route), "--trials", "1", "-q",
+                 "--length", "1.5", "--width", "320", "--height", "240", "--output", str(out),
+                 "--save-route", str(tmp_path / "c.route")])
+    text = capsys.readouterr().out
+    d = json.loads(out.read_text())
+    assert code == 0, text
+    n_bytes, length = d["route_bytes"], d["path_length_m"]
+    # (a route file's size varies by a few bytes from one writing to the next)
+    assert n_bytes == pytest.approx((tmp_path / "c.route").stat().st_size, abs=64)
+    mean_segments = sum(d["segments_per_path"]) / len(d["segments_per_path"])
+    assert d["bytes_per_segment"] == pytest.approx(n_bytes / mean_segments, abs=0.05)
+    assert d["bytes_per_m"] * length == pytest.approx(n_bytes, rel=1e-3)
+    assert d["segments_per_m"] * length == pytest.approx(d["segments"], rel=1e-3)
+    # the route as gisthoming info sees the saved file: the same bytes per segment
+    assert main(["info", str(tmp_path / "c.route"), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["bytes_per_segment"] == pytest.approx(d["bytes_per_segment"], rel=1e-3)
+    assert info["length_m"] == pytest.approx(length, rel=0.05)  # from speeds, not poses
+    (trial,) = d["per_trial"]
+    assert trial["actions"].get("finished") == 1  # the repeat stops at its first finished frame
+    assert trial["finish_short_m"] == pytest.approx(length - trial["finish_along_m"], abs=2e-4)
+    assert -0.5 < trial["finish_short_m"] < 0.5  # negative: declared finished past the goal
+    assert d["finish_short_max_m"] == trial["finish_short_m"]
+    assert d["early_finishes"] == int(trial["finish_short_m"] > 0.3)
+    assert (f"route {n_bytes / 1024:.0f} KB = {d['bytes_per_segment'] / 1024:.1f} KB per "
+            f"segment, {d['bytes_per_m'] / 1024:.0f} KB/m") in text
+    assert (f"declared finished at most {trial['finish_short_m']:.2f} m short of the goal, "
+            f"{d['early_finishes']} more than 0.3 m short") in text

@@ -98,3 +98,36 @@ def test_summary_over_trials() -> None:
     assert s.goal_error_m == pytest.approx(np.median([good.goal_error_m, 2.1, 1.2]))
     with pytest.raises(ValueError):
         summarize([])
+
+
+def test_finish_short_is_the_path_left_when_the_repeat_declared_itself_finished() -> None:
+    # Along the L: finished at (4.2, 1.5), 0.2 m beside the second leg, 5.5 m along the path.
+    repeat = np.array([[0.0, 0.1], [2.0, 0.0], [4.0, 0.5], [4.2, 1.5], [4.1, 2.5]])
+    s = score_trial(L_PATH, repeat, finished_at=3)
+    assert s.finish_along_m == pytest.approx(5.5)
+    assert s.finish_short_m == pytest.approx(7.0 - 5.5)
+    at_goal = score_trial(L_PATH, np.vstack([repeat, [[4.1, 3.0]]]), finished_at=5)
+    assert at_goal.finish_short_m == pytest.approx(0.0, abs=1e-12)
+    beyond = score_trial(L_PATH, np.vstack([repeat, [[4.1, 3.2]]]), finished_at=5)
+    assert beyond.finish_along_m == pytest.approx(7.2)  # along the last leg, past the goal
+    assert beyond.finish_short_m == pytest.approx(-0.2)
+    never = score_trial(L_PATH, repeat)
+    assert never.finish_along_m is None and never.finish_short_m is None
+    assert never.to_dict()["finish_short_m"] is None
+    assert s.to_dict()["finish_short_m"] == 1.5
+    with pytest.raises(ValueError, match="finished_at"):
+        score_trial(L_PATH, repeat, finished_at=5)
+
+
+def test_summary_counts_early_finishes_and_the_largest_shortfall() -> None:
+    taught = np.column_stack([np.linspace(0, 10, 101), np.zeros(101)])
+    on_time = score_trial(taught, taught, finished_at=100)  # 0 m short
+    early = score_trial(taught, taught[:96], finished_at=95)  # 0.5 m short
+    slightly = score_trial(taught, taught[:99], finished_at=98)  # 0.2 m short: not early
+    lost = score_trial(taught, taught[:50])  # never finished
+    s = summarize([on_time, early, slightly, lost])
+    assert s.finish_short_max_m == pytest.approx(0.5)
+    assert s.early_finishes == 1
+    assert s.goal_error_m == pytest.approx(np.median([0.0, 0.5, 0.2, 5.1]))  # the median
+    none = summarize([lost])
+    assert none.finish_short_max_m is None and none.early_finishes == 0

@@ -19,6 +19,9 @@ from gisthoming.preprocess import working_image
 from gisthoming.synthetic import CorridorWorld, SyntheticRun, render
 from gisthoming.teach import Teacher, descriptor_angle, teach
 
+#: The angle rule alone: no shortest or longest segment.
+UNBOUNDED = Config().replace(**{"teach.segment_m": (0.0, 0.0), "teach.segment_frames": (0, 0)})
+
 
 def _blocks(scenes: Sequence[np.ndarray], lengths: Sequence[int], noise: float, seed: int = 0
             ) -> list[np.ndarray]:
@@ -56,7 +59,7 @@ def synthetic_scenes() -> list[np.ndarray]:
 
 def test_blocks_of_identical_synthetic_frames(synthetic_scenes: list[np.ndarray]) -> None:
     lengths = (3, 5, 1, 4)
-    route = teach(_blocks(synthetic_scenes, lengths, noise=0.0))
+    route = teach(_blocks(synthetic_scenes, lengths, noise=0.0), UNBOUNDED)
     assert route.n_frames == sum(lengths)
     _assert_one_segment_per_block(route.paths, lengths)
 
@@ -65,7 +68,7 @@ def test_blocks_of_noisy_synthetic_frames(synthetic_scenes: list[np.ndarray]) ->
     # Scenes may come back (A B A C): only the current keyframe matters.
     scenes = [synthetic_scenes[0], synthetic_scenes[1], synthetic_scenes[0], synthetic_scenes[2]]
     lengths = (4, 2, 6, 3)
-    route = teach(_blocks(scenes, lengths, noise=1.0, seed=1))
+    route = teach(_blocks(scenes, lengths, noise=1.0, seed=1), UNBOUNDED)
     _assert_one_segment_per_block(route.paths, lengths)
     # Noisy copies give eigensegments with real components; one-frame segments would not.
     for path in route.paths:
@@ -85,7 +88,7 @@ def test_blocks_of_real_photos(shared_dir: Callable[..., Path]) -> None:
     ]
     assert all(s is not None for s in scenes)
     lengths = (2, 3, 4, 1, 3)
-    route = teach(_blocks(scenes, lengths, noise=0.0))
+    route = teach(_blocks(scenes, lengths, noise=0.0), UNBOUNDED)
     _assert_one_segment_per_block(route.paths, lengths)
     assert route.metadata["frames_of_other_size"] == sum(lengths) - lengths[0] - lengths[3]
 
@@ -95,7 +98,7 @@ def test_blank_frames_are_skipped(synthetic_scenes: list[np.ndarray]) -> None:
     grey = np.full_like(synthetic_scenes[0], 128)
     a, b = synthetic_scenes[0], synthetic_scenes[1]
     frames = [black, a, a, black, grey, a, b, black, b]
-    teacher = Teacher()
+    teacher = Teacher(UNBOUNDED)
     steps = [teacher.add(f) for f in frames]
     assert [s.blank for s in steps] == [True, False, False, True, True, False, False, True, False]
     assert all(not any(s.new_segment) for s in steps if s.blank)
@@ -139,7 +142,7 @@ def test_threshold_out_of_range(threshold: float) -> None:
 
 @pytest.mark.parametrize("offsets", [(0,), (-100, 100), (-150, -75, 0, 75, 150)])
 def test_number_of_paths(offsets: tuple[int, ...], synthetic_scenes: list[np.ndarray]) -> None:
-    cfg = Config().replace(**{"teach.path_offsets": offsets})
+    cfg = UNBOUNDED.replace(**{"teach.path_offsets": offsets})
     route = teach(_blocks(synthetic_scenes[:2], (2, 2), noise=0.0), cfg)
     assert route.n_paths == len(offsets)
     assert tuple(p.offset_px for p in route.paths) == offsets
@@ -175,9 +178,10 @@ def test_route_model(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
 
 
 def test_greedy_angle_rule(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
-    """The segmentation is exactly: new segment when angle(d_t, keyframe) > threshold."""
+    """The thesis's segmentation is exactly: a path starts a new segment when
+    angle(d_t, its keyframe) > threshold, each path on its own."""
     run = synthetic_runs[0]
-    cfg = Config().replace(**{"teach.threshold_rad": 0.12})
+    cfg = Config().thesis().replace(**{"teach.threshold_rad": 0.12})
     route = teach(run.frames, cfg)
     t = cfg.teach
     extractor = GistExtractor(cfg.image, cfg.gist, t.window[1])
@@ -209,6 +213,41 @@ def test_greedy_angle_rule(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) ->
         assert coarse_path.n_segments < fine_path.n_segments
 
 
+def test_shared_segments_within_bounds(synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+                                       ) -> None:
+    """The default: the paths cut together, on the mean of their angles, within the length
+    bounds (taught metres with speeds and stamps, frames without)."""
+    run = synthetic_runs[0]
+    cfg = Config()
+    t = cfg.teach
+    extractor = GistExtractor(cfg.image, cfg.gist, t.window[1])
+    maps = [extractor.maps(working_image(f, cfg.image)[0]) for f in run.frames]
+    lefts = [(cfg.image.width - t.window[0]) // 2 + o for o in t.path_offsets]
+    desc = [[m.descriptor(left, t.window[0]) for left in lefts] for m in maps]
+    for bounds in ((0, 0), (3, 8)):
+        c = cfg.replace(**{"teach.segment_frames": bounds, "teach.threshold_rad": 0.12})
+        route = teach(run.frames, c)
+        starts, key = [0], desc[0]
+        for i, d in enumerate(desc[1:], start=1):
+            angle = float(np.mean([descriptor_angle(a, b) for a, b in zip(d, key, strict=True)]))
+            length = i - starts[-1]
+            if (angle > 0.12 and length >= bounds[0]) or (bounds[1] and length >= bounds[1]):
+                starts.append(i)
+                key = d
+        for path in route.paths:
+            np.testing.assert_array_equal(path.start_frames, starts)
+        if bounds[1]:
+            assert np.diff([*starts, len(desc)]).max() <= bounds[1]
+            assert np.diff(starts).min() >= bounds[0]
+    # With speeds and stamps the bounds are metres of taught distance.
+    teacher = Teacher(cfg.replace(**{"teach.segment_m": (0.2, 0.5)}))
+    for k, frame in enumerate(run.frames):
+        teacher.add(frame, timestamp=0.1 * k, forward_speed=0.5)  # 5 cm a frame
+    starts_m = teacher.finish().paths[0].start_frames
+    gaps = np.diff([*starts_m, len(run.frames)])
+    assert gaps[:-1].min() >= 4 and gaps.max() <= 10, gaps
+
+
 def test_descriptor_angle() -> None:
     a = np.array([1.0, 0.0], np.float32)
     b = np.array([1.0, 1.0], np.float32) / np.sqrt(2)
@@ -219,7 +258,8 @@ def test_descriptor_angle() -> None:
 
 
 def test_teach_step_flags(synthetic_scenes: list[np.ndarray]) -> None:
-    teacher = Teacher(dataclasses.replace(Config(), teach=TeachConfig(path_offsets=(0,))))
+    teacher = Teacher(dataclasses.replace(UNBOUNDED, teach=dataclasses.replace(
+        UNBOUNDED.teach, path_offsets=(0,))))
     s0 = teacher.add(synthetic_scenes[0], timestamp=1.0, forward_speed=0.3, turn_rate=0.0)
     s1 = teacher.add(synthetic_scenes[0], timestamp=2.0)
     s2 = teacher.add(synthetic_scenes[1])

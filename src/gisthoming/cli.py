@@ -31,8 +31,8 @@ from gisthoming.commandline import (
 from gisthoming.errors import GisthomingError
 
 if TYPE_CHECKING:
-    from gisthoming.config import Config
-    from gisthoming.route import TaughtMotion
+    from gisthoming.config import Config, TeachConfig
+    from gisthoming.route import Route, TaughtMotion
     from gisthoming.sources import Frame
 
 def _offsets(text: str) -> tuple[int, ...]:
@@ -259,6 +259,24 @@ def _chain(first: Frame, rest: Iterator[Frame]) -> Iterator[Frame]:
 # --- info ------------------------------------------------------------------------------------
 
 
+def _segmentation(t: TeachConfig) -> str:
+    """How a route's segments were cut, in words (``gisthoming info``)."""
+
+    def bounds(lo: float, hi: float, unit: str) -> str:
+        if lo and hi:
+            return f"{lo:g}-{hi:g} {unit}"
+        return f"at most {hi:g} {unit}" if hi else f"at least {lo:g} {unit}" if lo else ""
+
+    text = (f"threshold {t.threshold_rad:g} rad, "
+            + ("paths together" if t.shared_segments else "each path on its own"))
+    metres, frames = bounds(*t.segment_m, "m"), bounds(*t.segment_frames, "frames")
+    if metres:
+        text += f", segments {metres}"
+    if frames:
+        text += f" ({frames} without speeds)" if metres else f", segments {frames}"
+    return text
+
+
 def cmd_info(args: argparse.Namespace) -> int:
     """Describe a route file."""
     from gisthoming.routefile import load_route, route_size_report
@@ -267,8 +285,10 @@ def cmd_info(args: argparse.Namespace) -> int:
     n_bytes = Path(args.route).stat().st_size
     report = route_size_report(route, n_bytes)
     cfg = route.config
+    per_metre = _per_metre(route, n_bytes)
     info = {
         **report,
+        **per_metre,
         "file": str(args.route),
         "n_frames": route.n_frames,
         "input_size": list(route.input_size),
@@ -276,6 +296,9 @@ def cmd_info(args: argparse.Namespace) -> int:
         "frames_per_segment": [
             round(route.n_frames / n, 2) for n in route.segments
         ],
+        "mean_frames_per_segment": round(
+            route.n_frames / (sum(route.segments) / len(route.segments)), 2
+        ),
         "motion_known": route.motion.known,
         "motion": motion_summary(route.motion, visual_rotation=cfg.teach.visual_rotation),
         "config": cfg.to_dict(),
@@ -287,6 +310,13 @@ def cmd_info(args: argparse.Namespace) -> int:
     g, t = cfg.gist, cfg.teach
     offsets = ", ".join(map(str, t.path_offsets))
     kb = report["bytes_per_segment"] / 1024
+    length = per_metre["length_m"]
+    per_m = (
+        "taught distance unknown"
+        if length is None
+        else f"{sum(route.segments) / len(route.segments) / length:.2f} segments, "
+        f"{n_bytes / length / 1024:.2f} KB (taught distance {length:.2f} m)"
+    )
     source = printable(str(route.metadata.get("source", "?")))
     print(
         f"route {printable(str(args.route))}\n"
@@ -294,9 +324,11 @@ def cmd_info(args: argparse.Namespace) -> int:
         f"{route.input_size[0]}x{route.input_size[1]})\n"
         f"  paths           {route.n_paths} (window centres at {offsets} px)\n"
         f"  segments        {', '.join(map(str, route.segments))} "
-        f"(frames per segment {', '.join(map(str, info['frames_per_segment']))})\n"
+        f"(frames per segment {', '.join(map(str, info['frames_per_segment']))}; "
+        f"mean {info['mean_frames_per_segment']})\n"
         f"  size            {n_bytes} bytes, {kb:.2f} KB per segment "
         f"({report['storage']})\n"
+        f"  per metre       {per_m}\n"
         f"  working image   {cfg.image.width}x{cfg.image.height}, "
         f"window {t.window[0]}x{t.window[1]}\n"
         f"  gist            {g.n_filters} filters {tuple(g.orientations)}, grid "
@@ -308,10 +340,28 @@ def cmd_info(args: argparse.Namespace) -> int:
             else "keyframes (no heading templates)"
         )
         + "\n"
-        f"  segmentation    threshold {t.threshold_rad} rad, k = {t.n_components} components\n"
+        f"  segmentation    {_segmentation(t)}, k = {t.n_components} components\n"
         f"  motion          {info['motion']}"
     )
     return 0
+
+
+def _per_metre(route: Route, n_bytes: int) -> dict[str, float | None]:
+    """The route's taught distance and its segments and bytes per metre (None where unknown).
+
+    The distance is :func:`gisthoming.progress.taught_distance` of the recorded timestamps and
+    speeds; ``segments_per_m`` counts the mean segments per path, as ``bytes_per_segment``
+    does, so ``bytes_per_segment * segments_per_m == bytes_per_m``.
+    """
+    from gisthoming.progress import taught_distance
+
+    distance = taught_distance(route.motion.timestamps, route.motion.forward_speed)
+    if distance is None:
+        return {"length_m": None, "segments_per_m": None, "bytes_per_m": None}
+    length = float(distance[-1])
+    segments = sum(route.segments) / len(route.segments)
+    return {"length_m": length, "segments_per_m": segments / length,
+            "bytes_per_m": n_bytes / length}
 
 
 def motion_summary(motion: TaughtMotion, *, visual_rotation: bool = False) -> str:
@@ -436,14 +486,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("-o", "--output", required=True, help="route file to write (e.g. hall.route)")
     t.add_argument("--threshold", type=float, metavar="RAD",
                    help="a new segment starts when the view is this far from the segment's "
-                   "first frame, in rad (default 0.1)")
+                   "first frame, in rad (default 0.25)")
     t.add_argument("--components", type=int, metavar="K",
                    help="principal components kept per segment (default 2)")
     t.add_argument("--paths", type=_offsets, metavar="PX,PX,...",
                    help="window centre offsets in px, one path each (default -75,0,75; "
                    "0 = one path)")
     t.add_argument("--storage", choices=("float32", "float16", "q8"),
-                   help="how the route file stores descriptors (default float16)")
+                   help="how the route file stores descriptors (default q8)")
     t.add_argument("--config", metavar="FILE.json",
                    help='JSON file of configuration sections, e.g. {"teach": {"threshold_rad": '
                    "0.2}}; the options above take precedence")

@@ -171,11 +171,20 @@ class TeachConfig:
     path_offsets: tuple[int, ...] = option(
         (-75, 0, 75), "horizontal offset of each path's window centre from the image centre, "
                       "working px (negative = left)")
-    threshold_rad: float = option(0.1, "a new segment starts when the view is this far (rad) "
-                                       "from the segment's keyframe")
+    threshold_rad: float = option(0.25, "a new segment starts when the view is this far (rad) "
+                                        "from the segment's keyframe (thesis: 0.1)")
+    shared_segments: bool = option(
+        True, "the paths start their segments together, when the mean of their views' angles "
+              "from their keyframes exceeds threshold_rad (false: each path on its own, thesis)")
+    segment_m: tuple[float, float] = option(
+        (0.15, 2.0), "shortest and longest segment in metres of taught distance, for frames "
+                     "with recorded speeds and stamps (0 = no bound; thesis: 0, 0)")
+    segment_frames: tuple[int, int] = option(
+        (0, 60), "shortest and longest segment in taught frames, for frames without recorded "
+                 "speeds (0 = no bound; thesis: 0, 0)")
     n_components: int = option(2, "k, principal components kept per eigensegment")
-    storage: StorageDtype = option("float16", "how the route file stores descriptors: "
-                                              "float32, float16 or q8 (8 bits)")
+    storage: StorageDtype = option("q8", "how the route file stores descriptors: float32, "
+                                         "float16 or q8 (8 bits, per-row scales)")
     heading_columns: int = option(
         20, "columns of each segment's heading template, a finer gist of the keyframe's window "
             "for the heading search (0: none, the thesis)")
@@ -222,6 +231,16 @@ class TeachConfig:
                 )
         if not 0.0 < self.threshold_rad < math.pi / 2:
             raise ConfigError(f"teach.threshold_rad must be in (0, pi/2), got {self.threshold_rad}")
+        _boolean("teach.shared_segments", self.shared_segments)
+        lo, hi = self.segment_m if len(self.segment_m) == 2 else (-1.0, -1.0)
+        if not (0 <= lo <= 1000 and 0 <= hi <= 1000 and (hi == 0 or lo <= hi)):
+            raise ConfigError(f"teach.segment_m must be (shortest, longest) metres in 0..1000, "
+                              f"shortest <= longest or longest 0, got {self.segment_m}")
+        f_lo, f_hi = self.segment_frames if len(self.segment_frames) == 2 else (-1, -1)
+        if not (0 <= f_lo <= 100_000 and 0 <= f_hi <= 100_000 and (f_hi == 0 or f_lo <= f_hi)):
+            raise ConfigError(f"teach.segment_frames must be (shortest, longest) frames in "
+                              f"0..100000, shortest <= longest or longest 0, got "
+                              f"{self.segment_frames}")
         if not 0 <= self.n_components <= 64:  # the thesis compares k = 2, 10 and 50
             raise ConfigError(f"teach.n_components must be in 0..64, got {self.n_components}")
         if self.storage not in ("float32", "float16", "q8"):
@@ -275,8 +294,10 @@ class RepeatConfig:
         "combined", "how the paths' searches give one heading: combined (their similarity "
         "curves summed on a common axis of offsets) or weighted_mean (thesis: the mean of "
         "their peaks weighted by max - min similarity)")
-    finish_segments: int = option(2, "finished when every path is within this many segments "
-                                     "of its last segment")
+    finish_distance_m: float = option(
+        0.02, "finished when the progress belief places the robot within this distance "
+              "(taught metres) of the route's end (without a belief, the thesis: every path "
+              "within 2 segments of its last)")
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -298,10 +319,9 @@ class RepeatConfig:
             )
         _choice("repeat.heading_similarity", self.heading_similarity, ("normalized", "cosine"))
         _choice("repeat.fusion", self.fusion, ("combined", "weighted_mean"))
-        if not 0 <= self.finish_segments <= 100_000:
-            raise ConfigError(
-                f"repeat.finish_segments must be in 0..100000, got {self.finish_segments}"
-            )
+        if not (math.isfinite(self.finish_distance_m) and 0 <= self.finish_distance_m <= 1000):
+            raise ConfigError(f"repeat.finish_distance_m must be in 0..1000 m, got "
+                              f"{self.finish_distance_m}")
 
     @property
     def algorithm2(self) -> bool:
@@ -329,6 +349,9 @@ class ControlConfig:
     feedforward: bool = option(
         True, "add the curvature the route was taught with to the P controller (false: the "
               "thesis's pure P controller)")
+    approach_m: float = option(
+        0.3, "final approach: over the route's last this many metres (by the progress belief) "
+             "the speed falls linearly to a quarter (0: full speed to the end, the thesis)")
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -343,6 +366,8 @@ class ControlConfig:
         if not 1.0 <= self.hfov_deg <= 360.0:
             raise ConfigError(f"control.hfov_deg must be in [1, 360], got {self.hfov_deg}")
         _boolean("control.feedforward", self.feedforward)
+        if not (math.isfinite(self.approach_m) and 0 <= self.approach_m <= 1000):
+            raise ConfigError(f"control.approach_m must be in 0..1000 m, got {self.approach_m}")
 
 
 @dataclass(frozen=True)
@@ -458,6 +483,10 @@ class Config:
 
 
 THESIS_SETTINGS: dict[str, Any] = {
+    "teach.threshold_rad": 0.1,
+    "teach.shared_segments": False,
+    "teach.segment_m": (0.0, 0.0),
+    "teach.segment_frames": (0, 0),
     "teach.heading_columns": 0,
     "teach.visual_rotation": False,
     "repeat.localization": "algorithm2",
@@ -465,6 +494,7 @@ THESIS_SETTINGS: dict[str, Any] = {
     "repeat.heading_similarity": "cosine",
     "repeat.fusion": "weighted_mean",
     "control.feedforward": False,
+    "control.approach_m": 0.0,
 }
 """The settings :meth:`Config.thesis` changes (every improvement's switch)."""
 
@@ -481,6 +511,8 @@ REMOVED_OPTIONS: dict[str, str] = {
     "repeat.progress_estimate": "nothing (the belief answers from its most probable window)",
     "repeat.finish_rule": "nothing (every path must reach the end)",
     "repeat.max_shift_px": "nothing (the search covers the whole image)",
+    "repeat.finish_segments": "repeat.finish_distance_m (without a progress belief a route "
+                              "is finished within 2 segments of its end, the thesis's rule)",
 }
 """Options of earlier versions, and what replaced them."""
 

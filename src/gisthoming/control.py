@@ -33,17 +33,38 @@ def heading_angle(heading_px: float, image_width: int, cfg: ControlConfig) -> fl
 
 
 def steer(
-    heading_rad: float, cfg: ControlConfig, *, stop: bool = False, curvature: float = 0.0
+    heading_rad: float, cfg: ControlConfig, *, stop: bool = False, curvature: float = 0.0,
+    remaining_m: float | None = None,
 ) -> Command:
     """Velocity command for a heading error (``stop`` gives zero velocity).
 
     ``curvature`` (1/m, positive = left) is the taught path's, used when ``cfg.feedforward``:
-    ``angular = curvature * forward_speed - gain * heading_rad``, clipped to ``max_angular``.
+    ``angular = curvature * v - gain * heading_rad``, clipped to ``max_angular``, ``v`` the
+    forward speed sent. ``remaining_m``, the distance left to the route's end: within
+    ``cfg.approach_m`` of it ``v`` falls linearly from ``forward_speed`` to
+    :data:`APPROACH_SPEED` of it (the final approach, so that the stop lands where the route
+    ends); None: full speed.
     """
     if stop:
         return STOP
+    speed = cfg.forward_speed * approach_factor(remaining_m, cfg.approach_m)
     angular = -cfg.gain * heading_rad
     if cfg.feedforward and math.isfinite(curvature):
-        angular += curvature * cfg.forward_speed
+        angular += curvature * speed
     angular = max(-cfg.max_angular, min(cfg.max_angular, angular))
-    return Command(cfg.forward_speed, angular)
+    return Command(speed, angular)
+
+
+#: The share of ``forward_speed`` the final approach slows down to at the route's end.
+APPROACH_SPEED = 0.25
+
+
+def approach_factor(remaining_m: float | None, approach_m: float) -> float:
+    """Share of the forward speed to drive at ``remaining_m`` from the route's end.
+
+    1 outside the final approach, :data:`APPROACH_SPEED` at the end.
+    """
+    if remaining_m is None or approach_m <= 0 or not math.isfinite(remaining_m):
+        return 1.0
+    u = min(1.0, max(0.0, remaining_m / approach_m))
+    return APPROACH_SPEED + (1.0 - APPROACH_SPEED) * u

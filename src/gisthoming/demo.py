@@ -77,12 +77,18 @@ def run_demo(out: Path, *, quiet: bool = False, length_m: float = 8.0, thesis: b
             results.append(step.result)
         loop.close()
     f = (WIDTH / 2) / math.tan(math.radians(HFOV / 2))
-    truth_frame = np.arange(len(results))
-    taught_frame = np.array(
-        [[path.start_frames[p.segment] for path, p in zip(route.paths, r.paths, strict=True)]
-         for r in results]
-    )
-    within = float(np.mean(np.abs(taught_frame - truth_frame[:, None]) <= 5))
+    # How far each path's place is from the truth, in taught frames: the belief's place, or
+    # without a belief the nearest frame of the path's segment.
+    errors = []
+    for k, r in enumerate(results):
+        for path, p in zip(route.paths, r.paths, strict=True):
+            if r.place is not None:
+                errors.append(abs(r.place - k))
+            else:
+                first = int(path.start_frames[p.segment])
+                last = first + int(path.frame_counts[p.segment]) - 1
+                errors.append(max(first - k, k - last, 0))
+    within = float(np.mean(np.asarray(errors) <= 5))
     truth = f * np.tan(again.yaw)
     est = np.array([r.heading_px for r in results])
     corr = float(np.corrcoef(est, truth)[0, 1])

@@ -83,6 +83,53 @@ def fit_eigensegment(descriptors: NDArray[np.floating], k: int) -> Eigensegment:
     )
 
 
+def project(descriptors: NDArray[np.floating], segment: Eigensegment) -> FloatArray:
+    """Coefficients of descriptors along a segment's principal directions (eq. 3.3).
+
+    Parameters
+    ----------
+    descriptors : array-like, shape (n, D)
+    segment : Eigensegment
+
+    Returns
+    -------
+    ndarray of float32, shape (n, k)
+        ``U (v - mu)`` for each descriptor ``v``.
+    """
+    x = np.asarray(descriptors, dtype=np.float64) - segment.mean.astype(np.float64)
+    return np.asarray(x @ segment.components.astype(np.float64).T, dtype=np.float32)
+
+
+def frame_reconstructions(
+    means: NDArray[np.floating], components: NDArray[np.floating],
+    coefficients: NDArray[np.floating],
+) -> FloatArray:
+    """The taught frames as their segments' eigensegments reconstruct them, L2-normalised.
+
+    A taught frame j of segment s is kept as its coefficients ``c_j`` along the segment's
+    principal directions (:func:`project`); its reconstruction is ``mu_s + U_s^T c_j`` (thesis
+    eq. 3.4 with the frame's own coefficients), so that the eigensegment tells where *within*
+    its segment a view lies, not only whether the segment explains it.
+
+    Parameters
+    ----------
+    means : ndarray, shape (n, D)
+        The mean of each frame's segment.
+    components : ndarray, shape (n, k, D)
+        The principal directions of each frame's segment.
+    coefficients : ndarray, shape (n, k)
+
+    Returns
+    -------
+    ndarray of float32, shape (n, D)
+        Zero rows where the reconstruction is zero.
+    """
+    r = np.asarray(means, np.float64) + np.einsum(
+        "nk,nkd->nd", np.asarray(coefficients, np.float64), np.asarray(components, np.float64))
+    norm = np.linalg.norm(r, axis=1, keepdims=True)
+    return np.where(norm > _EPS, r / np.maximum(norm, _EPS), 0.0).astype(np.float32)
+
+
 def reconstruction_similarity(
     v: FloatArray, means: FloatArray, components: FloatArray
 ) -> NDArray[np.float64]:

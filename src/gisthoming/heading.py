@@ -238,6 +238,33 @@ def _best(sim: FloatArray, offsets: IntArray) -> HeadingSearch:
     return HeadingSearch(offsets, sim, offset, peak, weight, at_edge)
 
 
+def blend_searches(a: HeadingSearch, b: HeadingSearch, shift_a: float, shift_b: float,
+                   u: float) -> HeadingSearch:
+    """One search from two, each moved by its own shift: ``(1 - u) a + u b``.
+
+    Curve ``a`` is moved by ``shift_a`` working px (rounded) and ``b`` by ``shift_b``, and the
+    two are mixed on the offsets both reach; the peak is found anew (:func:`search_heading`'s
+    sub-pixel refinement). The repeat uses it for the keyframes on either side of the robot's
+    place, each allowing for the rotation taught between it and that place.
+
+    Parameters
+    ----------
+    a, b : HeadingSearch
+        Searches over increasing integer offsets.
+    shift_a, shift_b : float
+        Working px added to each search's offsets.
+    u : float
+        Weight of ``b``, 0..1.
+    """
+    oa = a.offsets + round(shift_a)
+    ob = b.offsets + round(shift_b)
+    common, ia, ib = np.intersect1d(oa, ob, assume_unique=True, return_indices=True)
+    if common.size == 0:
+        return _best(a.similarity, oa)
+    sim = (1.0 - u) * a.similarity[ia] + u * b.similarity[ib]
+    return _best(sim.astype(np.float32), common.astype(np.int64))
+
+
 def weighted_mean_offset(searches: Sequence[HeadingSearch]) -> float:
     """The thesis's fusion: the paths' offsets weighted by their searches' max - min similarity.
 

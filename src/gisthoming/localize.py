@@ -30,13 +30,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.config import RepeatConfig
-from gisthoming.eigensegment import reconstruction_similarity
+from gisthoming.eigensegment import frame_reconstructions, reconstruction_similarity
 from gisthoming.gistmaps import GistMaps
 from gisthoming.heading import HeadingSearch, Window
 from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
-from gisthoming.route import PathModel, Route, segment_yaw
+from gisthoming.route import PathModel, Route, taught_yaw
 
 FloatArray = NDArray[np.float32]
+IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -133,8 +134,10 @@ class CandidateScorer:
         self.behind, self.ahead = repeat.window_behind, repeat.window_ahead
         self.aligned = not repeat.algorithm2
         self.align_px = repeat.align_px
-        # The taught heading at each segment's start, in working px (zeros without motion).
-        self._yaw_px = [segment_yaw(route, p) * px_per_rad for p in range(route.n_paths)]
+        # The taught heading at each frame and segment start, in working px (zeros without
+        # motion).
+        self._frame_yaw_px = taught_yaw(route) * px_per_rad
+        self._yaw_px = [self._frame_yaw_px[p.start_frames] for p in route.paths]
 
     def window_lefts(self, keyframe_searches: Sequence[HeadingSearch], fused: float
                      ) -> list[int]:
@@ -150,22 +153,90 @@ class CandidateScorer:
             out.append(int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1])))
         return out
 
+    def shifted_lefts(self, shift: float) -> list[int]:
+        """Each path's window moved ``shift`` working px from its taught place (left edges)."""
+        return [int(np.clip(w.left + round(shift), w.search_lefts[0], w.search_lefts[-1]))
+                for w in self.windows]
+
     def score(self, maps: GistMaps, p: int, i: int, left: int,
               span: tuple[int, int] | None = None) -> Localization:
         """Reconstruction similarity of path p's view (its window at ``left``) for candidates.
 
         The candidates are segments ``span`` ``[lo, hi)``, by default the local window around
-        segment i. ``"aligned"``: every candidate is compared at its own best alignment (found
-        by its keyframe) within ``align_px`` of where it should appear: at ``left``, shifted by the
-        rotation taught between segment i and the candidate when the candidate lies in the
-        local window around i.
+        segment i; the view compared with each is :meth:`views`'s.
+        """
+        path = self.route.paths[p]
+        lo, hi = span if span is not None else local_window(path, i, self.behind, self.ahead)
+        views = maps.descriptors(self.lefts(maps, p, i, left, (lo, hi)), self.windows[p].width)
+        return _best(lo, reconstruction_similarity(views, path.means[lo:hi],
+                                                   path.components[lo:hi]))
+
+    def frame_similarity(self, maps: GistMaps, p: int, i: int, left: int, frames: IntArray,
+                         aligned_to: tuple[int, int] | None = None) -> NDArray[np.float64]:
+        """Similarity of path p's view to each taught frame's reconstruction, at its alignment.
+
+        Each frame's reconstruction (:func:`~gisthoming.eigensegment.frame_reconstructions`)
+        is compared with the window at its own best alignment within ``align_px`` of where
+        the frame's view should appear: at ``left`` (where the paths' fused heading against
+        segment i's keyframe puts the window), shifted by the rotation taught between that
+        keyframe and the frame for frames in the local window around i. A view aligned by a
+        segment's keyframe would look like the keyframe (forward motion moves the best
+        keyframe match), which holds the place back towards the segment's start; aligned by
+        the frame's own reconstruction it does not. Algorithm 2: every frame at ``left``.
+
+        Parameters
+        ----------
+        frames : ndarray of int, shape (n,)
+            Taught frames; the path must keep its frames' coefficients.
+        aligned_to : (int, int), optional
+            A taught frame and where path p's window shows the route's view of it (e.g. the
+            predicted place and the heading there): the frames are then expected where that
+            window is, shifted by the rotation taught between that frame and each of them,
+            instead of by segment i's keyframe.
+
+        Returns
+        -------
+        ndarray, shape (n,)
         """
         path, w = self.route.paths[p], self.windows[p]
-        lo, hi = span if span is not None else local_window(path, i, self.behind, self.ahead)
+        assert path.frame_coefficients is not None
+        seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
+        recon = frame_reconstructions(path.means[seg_of], path.components[seg_of],
+                                      path.frame_coefficients[frames])
         if not self.aligned:
-            d = maps.descriptor(left, w.width)
-            return _best(lo, reconstruction_similarity(d, path.means[lo:hi],
-                                                       path.components[lo:hi]))
+            lefts = np.array([left], dtype=np.int64)
+            return np.asarray(maps.similarity_curves(recon, lefts, w.width)[:, 0], np.float64)
+        near_lo, near_hi = local_window(path, i, self.behind, self.ahead)
+        near = (seg_of >= near_lo) & (seg_of < near_hi)
+        ref = int(path.start_frames[i])
+        if aligned_to is not None:
+            ref, left = aligned_to
+        turned = self._frame_yaw_px[frames] - self._frame_yaw_px[ref]
+        first, last = int(w.search_lefts[0]), int(w.search_lefts[-1])
+        centres = np.clip(np.round(np.where(near, left - turned, float(left))), first, last)
+        r = self.align_px
+        lefts = np.arange(max(first, int(centres.min()) - r), min(last, int(centres.max()) + r) + 1)
+        sims = maps.similarity_curves(recon, lefts, w.width)
+        sims = np.where(np.abs(lefts[None, :] - centres[:, None]) > r, -np.inf, sims)
+        return np.asarray(sims.max(axis=1), dtype=np.float64)
+
+    def lefts(self, maps: GistMaps, p: int, i: int, left: int, span: tuple[int, int]
+              ) -> IntArray:
+        """Left edges of path p's window as compared with each candidate segment of ``span``.
+
+        Algorithm 2: ``left`` for all of them. ``"aligned"``: every candidate gets the window
+        at its own best alignment (found by its keyframe) within ``align_px`` of where it
+        should appear: at ``left``, shifted by the rotation taught between segment i and the
+        candidate when the candidate lies in the local window around i.
+
+        Returns
+        -------
+        ndarray of int, shape (hi - lo,)
+        """
+        path, w = self.route.paths[p], self.windows[p]
+        lo, hi = span
+        if not self.aligned:
+            return np.full(hi - lo, left, dtype=np.int64)
         # A segment taught facing further left appears further left. Only within the local
         # window around i: the fused heading was measured against segment i's keyframe, so
         # for a far candidate (where the belief also holds mass) the robot is not near i if
@@ -181,9 +252,7 @@ class CandidateScorer:
         lefts = np.arange(max(first, int(centres.min()) - r), min(last, int(centres.max()) + r) + 1)
         sims = maps.similarity_curves(path.keyframes[lo:hi], lefts, w.width)
         sims = np.where(np.abs(lefts[None, :] - centres[:, None]) > r, -np.inf, sims)
-        best = maps.descriptors(lefts[np.argmax(sims, axis=1)], w.width)
-        return _best(lo, reconstruction_similarity(best, path.means[lo:hi],
-                                                   path.components[lo:hi]))
+        return np.asarray(lefts[np.argmax(sims, axis=1)], dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -221,9 +290,13 @@ class Localizer(Protocol):
     def predict(self, motion: Motion, first_frame: bool) -> None:
         """Account for the robot's motion since the last frame."""
 
-    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int]
-                 ) -> list[Localization]:
-        """Each path's localization, from its current segment and window position."""
+    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int],
+                 aligned_to: tuple[int, Sequence[int]] | None = None) -> list[Localization]:
+        """Each path's localization, from its current segment and window position.
+
+        ``aligned_to``: a taught frame and where each path's window shows the route's view of
+        it (the progress belief compares taught frames there; others ignore it).
+        """
 
 
 class LocalWindow:
@@ -249,8 +322,8 @@ class LocalWindow:
     def predict(self, motion: Motion, first_frame: bool) -> None:
         """The local window does not use the motion."""
 
-    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int]
-                 ) -> list[Localization]:
+    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int],
+                 aligned_to: tuple[int, Sequence[int]] | None = None) -> list[Localization]:
         """Each path's best segment in its local window (then :meth:`recover`)."""
         locs = [self.scorer.score(maps, p, i, left)
                 for p, (i, left) in enumerate(zip(segments, lefts, strict=True))]
@@ -314,15 +387,18 @@ class BeliefLocalizer:
                                 f"{1 / r:.2g}x to {r:.3g}x estimated from the views")
         self._last_stamp: float | None = None
         self._centre = route.n_paths // 2
+        #: The taught frame the paths answered with at the last :meth:`localize` (the median
+        #: of the belief's most probable window).
+        self.place = 0
 
     def reset(self, segments: Sequence[int], anywhere: bool) -> None:
-        """Spread the belief evenly over the centre path's local window around its segment."""
+        """Spread the belief evenly over the centre path's segment and its two neighbours."""
         path = self.route.paths[self._centre]
-        lo, hi = local_window(path, segments[self._centre], self.scorer.behind,
-                              self.scorer.ahead)
+        lo, hi = local_window(path, segments[self._centre], 1, 1)
         ends = np.append(path.start_frames, self.route.n_frames)
         self.filter.reset((0, self.route.n_frames) if anywhere else (int(ends[lo]), int(ends[hi])))
         self._last_stamp = None
+        self.place = self.filter.median
 
     def predict(self, motion: Motion, first_frame: bool) -> None:
         """Move the belief by the distance driven since the last frame.
@@ -350,17 +426,19 @@ class BeliefLocalizer:
         if not first_frame or travelled != 0.0:
             self.filter.predict(float(travelled))
 
-    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int]
-                 ) -> list[Localization]:
+    def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int],
+                 aligned_to: tuple[int, Sequence[int]] | None = None) -> list[Localization]:
         """Weigh the belief by every path's view; each path answers where the belief is.
 
         Each path scores its local window and every segment where the belief holds mass
-        (:meth:`~gisthoming.progress.ProgressFilter.support`). With ``a_s`` the angle between
-        the path's view and segment s's reconstruction and ``a`` the smallest of them, segment
-        s's log-likelihood is ``-(a_s^2 - a^2) / (2 max(view_spread_rad, a)^2)``: a view that
-        no candidate explains well (other light, an obstacle) tells them apart less surely.
-        The belief is weighed by the mean over paths of the log-likelihood of the segment each
-        taught frame lies in; each path answers with the segment holding the median of the
+        (:meth:`~gisthoming.progress.ProgressFilter.support`). With ``a_j`` the angle between
+        the path's view and taught frame j's reconstruction by its segment's eigensegment and
+        its own coefficients (:meth:`CandidateScorer.frame_similarity`; a route
+        without them: the segment's reconstruction of the view, the same for all its frames)
+        and ``a`` the smallest of them, frame j's log-likelihood is
+        ``-(a_j^2 - a^2) / (2 max(view_spread_rad, a)^2)``: a view that no candidate explains
+        well (other light, an obstacle) tells them apart less surely. The belief is weighed by
+        the mean over paths; each path answers with the segment holding the median of the
         local window that holds most of the belief
         (:meth:`~gisthoming.progress.ProgressFilter.window_median`).
         """
@@ -373,19 +451,69 @@ class BeliefLocalizer:
             seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
             lo, hi = local_window(path, segments[p], scorer.behind, scorer.ahead)
             lo, hi = min(lo, int(seg_of[0])), max(hi, int(seg_of[-1]) + 1)
-            loc = scorer.score(maps, p, segments[p], lefts[p], span=(lo, hi))
-            angle = np.arccos(np.clip(loc.similarity, -1.0, 1.0))
+            width = scorer.windows[p].width
+            seg_lefts = scorer.lefts(maps, p, segments[p], lefts[p], (lo, hi))
+            views = maps.descriptors(seg_lefts, width)
+            loc = _best(lo, reconstruction_similarity(views, path.means[lo:hi],
+                                                      path.components[lo:hi]))
+            coeffs = path.frame_coefficients
+            if coeffs is not None and coeffs.shape[0] == self.route.n_frames:
+                # Each taught frame by its own reconstruction, the window where that frame's
+                # view appears: the place within a segment.
+                sim = scorer.frame_similarity(
+                    maps, p, segments[p], lefts[p], frames,
+                    None if aligned_to is None else (aligned_to[0], aligned_to[1][p]))
+                angle = np.arccos(np.clip(sim, -1.0, 1.0))
+            else:
+                angle = np.arccos(np.clip(loc.similarity, -1.0, 1.0))[seg_of - lo]
             least = float(angle.min())
-            path_ll = -(angle**2 - least**2) / (2 * max(self.spread, least) ** 2)
-            inside = (seg_of >= lo) & (seg_of < hi)
-            ll += np.where(inside, path_ll[np.clip(seg_of - lo, 0, hi - lo - 1)], path_ll.min())
+            ll += -(angle**2 - least**2) / (2 * max(self.spread, least) ** 2)
             scored.append(loc)
         filt.update(ll / self.route.n_paths, a)
         bins = self.route.paths[self._centre].start_frames
         median = filt.window_median(bins, scorer.behind + scorer.ahead + 1)
+        self.place = median
         return [Localization(int(np.searchsorted(path.start_frames, median, side="right") - 1),
                              loc.first, loc.similarity)
                 for path, loc in zip(self.route.paths, scored, strict=True)]
+
+    def at_end(self, distance_m: float, full_speed: float) -> bool:
+        """Whether :attr:`place` is within ``distance_m`` of the route's last taught frame.
+
+        In taught metres for a belief by distance. For the pace belief (taught frames, no
+        distances) the distance is converted at the speed a route without recorded motion is
+        repeated at its taught pace (``full_speed``, m/s) and the taught frame period, and is
+        at least one taught frame (the belief's resolution; without stamps, one frame).
+        """
+        last = len(self.filter) - 1
+        if not self.estimates_pace:
+            s = self.filter.distance
+            return bool(s[self.place] >= s[last] - distance_m)
+        per_frame = full_speed * self._frame_period
+        frames = max(1.0, distance_m / per_frame if per_frame > 0 else 0.0)
+        return bool(self.place >= last - frames)
+
+    def remaining_m(self, full_speed: float) -> float | None:
+        """Taught metres from :attr:`place` to the route's end.
+
+        For the pace belief, taught frames at ``full_speed`` (m/s) times the taught frame
+        period; None without stamps (the distance is not known).
+        """
+        last = len(self.filter) - 1
+        if not self.estimates_pace:
+            s = self.filter.distance
+            return float(s[last] - s[self.place])
+        per_frame = full_speed * self._frame_period
+        return float((last - self.place) * per_frame) if per_frame > 0 else None
+
+    @property
+    def progress(self) -> float:
+        """Fraction of the route done at :attr:`place`, 0 to 1.
+
+        By taught distance, or taught frames for the pace belief.
+        """
+        s = self.filter.distance
+        return 1.0 if s[-1] <= s[0] else float((s[self.place] - s[0]) / (s[-1] - s[0]))
 
     @property
     def spread_m(self) -> float | None:

@@ -8,9 +8,11 @@ Algorithm 2 as printed, for reference and for tests; ``Config.thesis()`` repeats
 
 Departures from Algorithm 2 as printed: the heading search takes the *arg max of similarity*
 (the algorithm writes ``arg max (1 - v . k)``, a distance, which would pick the worst window);
-segment indices start at 0; the route is finished when every path is within
-``repeat.finish_segments`` of its last segment (the text's rule, thesis 4.3.1), not when the
-index passes the end (which the bounded window [i-1, i+4] never reaches).
+segment indices start at 0; without a progress belief the route is finished when every path is
+within :data:`THESIS_FINISH_SEGMENTS` of its last segment (the text's rule, thesis 4.3.1), not when
+the index passes the end (which the bounded window [i-1, i+4] never reaches). With the progress
+belief (the default) it is finished when the belief places the robot within
+``repeat.finish_distance_m`` of the route's end: a distance, whatever the segments' length.
 
 gisthoming's improvements, each selectable (``docs/method.md`` says why and what they change):
 ``repeat.localization="aligned"`` (the localization windows at the paths' fused heading,
@@ -42,7 +44,7 @@ from gisthoming.control import Command, heading_angle, steer
 from gisthoming.errors import FrameError
 from gisthoming.gist import GistExtractor
 from gisthoming.gistmaps import GistMaps
-from gisthoming.heading import HeadingSearch, HeadingSearcher, search_heading
+from gisthoming.heading import HeadingSearch, HeadingSearcher, blend_searches, search_heading
 from gisthoming.localize import (
     BeliefLocalizer,
     CandidateScorer,
@@ -54,9 +56,13 @@ from gisthoming.localize import (
 )
 from gisthoming.preprocess import Crop, crop_for, working_image
 from gisthoming.progress import ProgressFilter
-from gisthoming.route import Route, segment_curvature
+from gisthoming.route import Route, frame_curvature, segment_curvature, taught_yaw
 
 FloatArray = NDArray[np.float32]
+
+#: Without a progress belief (the thesis), the route is finished when every path is within this
+#: many segments of its last (thesis 4.3.1).
+THESIS_FINISH_SEGMENTS = 2
 
 
 @dataclass(frozen=True)
@@ -81,7 +87,8 @@ class PathResult:
     confidence : float
         In [0, 1].
     progress : float
-        0 at the first segment, 1 at the last.
+        0 at the first segment, 1 at the last; with a progress belief, the belief's place
+        (the same for every path).
     """
 
     segment: int
@@ -118,7 +125,8 @@ class RepeatResult:
     confidence : float
         In [0, 1].
     finished : bool
-        The paths are within ``finish_segments`` of their last segment (latched).
+        The robot is at the route's end (latched): within ``repeat.finish_distance_m`` by
+        the progress belief, or every path within :data:`THESIS_FINISH_SEGMENTS` of its last.
     blank : bool
         The frame was constant (e.g. black); the state did not change.
     command : Command
@@ -127,6 +135,9 @@ class RepeatResult:
         Standard deviation of the progress belief in metres of taught distance (how sure the
         Repeater is of its place along the route); None without the belief
         (:attr:`Repeater.uses_motion`).
+    place : int or None
+        The taught frame the progress belief places the robot at (the frame whose view the
+        robot should now see); None without the belief.
     """
 
     frame: int
@@ -140,6 +151,7 @@ class RepeatResult:
     blank: bool
     command: Command
     spread_m: float | None = None
+    place: int | None = None
 
     def to_dict(self, *, curves: bool = False) -> dict[str, Any]:
         """JSON-ready summary (``curves=True`` adds each path's similarity curve)."""
@@ -153,6 +165,7 @@ class RepeatResult:
             "angular_velocity": round(self.command.angular, 6),
             "confidence": round(self.confidence, 6),
             "spread_m": None if self.spread_m is None else round(self.spread_m, 4),
+            "place": self.place,
             "finished": self.finished,
             "blank": self.blank,
             "paths": [],
@@ -237,6 +250,11 @@ class Repeater:
         # repeated at the speed it was taught, as the pace belief assumes.
         assumed = ccfg.forward_speed if np.isnan(route.motion.forward_speed).all() else None
         self._curvature = [segment_curvature(route, p, assumed) for p in range(route.n_paths)]
+        # With a progress belief the place is a taught frame: the feed-forward takes that
+        # frame's taught curvature, and the heading allows for the rotation taught since the
+        # keyframe it was measured against.
+        self._frame_curvature = frame_curvature(route, assumed)
+        self._yaw_px = taught_yaw(route) * px_per_radian(cfg.image.width, ccfg.hfov_deg)
         self._blank_maps: GistMaps | None = None
         self.reset(start_segment)
 
@@ -383,6 +401,38 @@ class Repeater:
             self.segments, self.finished, self.frame, self._last_speed = state
         return dataclasses.replace(result, blank=False)
 
+    def _heading_pair(self, maps: GistMaps, segments: Sequence[int],
+                      keyframe_searches: Sequence[HeadingSearch]
+                      ) -> tuple[list[HeadingSearch], list[HeadingSearch]]:
+        """Each path's heading search against its segment and against the next segment."""
+        nexts = [min(i + 1, path.n_segments - 1) for path, i in zip(self.route.paths, segments,
+                                                                    strict=True)]
+        current = self.heading.heading_searches(maps, segments, keyframe_searches)
+        ahead = (self.heading.keyframe_searches(maps, nexts) if self.heading.uses_keyframes
+                 else self.heading.heading_searches(maps, nexts, []))
+        return current, ahead
+
+    def _between_keyframes(self, place: int, segments: Sequence[int],
+                           pair: tuple[list[HeadingSearch], list[HeadingSearch]]
+                           ) -> list[HeadingSearch]:
+        """Each path's heading from the keyframes on either side of the belief's place.
+
+        A keyframe faces where the route faced at its segment's start; at ``place`` (a taught
+        frame) the route had turned on by the taught rotation since then, and an aligned robot
+        sees the keyframe's view shifted by it (left turn: to the right). Each path's search
+        against its segment's keyframe and the one against the next segment's
+        (:meth:`_heading_pair`) are moved by their rotation to ``place`` and mixed by how far
+        ``place`` lies between the two keyframes (in taught frames), so that the heading refers
+        to the route where the robot is, however long the segments.
+        """
+        yaw, out = self._yaw_px, []
+        for path, i, cur, nxt in zip(self.route.paths, segments, *pair, strict=True):
+            j = min(i + 1, path.n_segments - 1)
+            a, b = int(path.start_frames[i]), int(path.start_frames[j])
+            u = 0.0 if b <= a else min(1.0, max(0.0, (place - a) / (b - a)))
+            out.append(blend_searches(cur, nxt, yaw[a] - yaw[place], yaw[b] - yaw[place], u))
+        return out
+
     def _answer(self, maps: GistMaps, crop: Crop, image_width: int) -> RepeatResult:
         """Steps 1-5 of :meth:`step` after the belief's prediction: search, localize, steer."""
         rcfg, ccfg = self.config.repeat, self.config.control
@@ -390,12 +440,22 @@ class Repeater:
         # 1. The thesis's window search of every path's current keyframe, and their fusion.
         keyframe_searches = self.heading.keyframe_searches(maps, before)
         fused_keyframes = self.heading.fuse(keyframe_searches)
-        # 2. Localization along the route, each path's view where its window sits.
+        # 2. Localization along the route, each path's view where its window sits. With the
+        # progress belief, the taught frames are compared where the route's view at the
+        # predicted place appears: the heading against the keyframes either side of it.
+        belief = self.localizer if isinstance(self.localizer, BeliefLocalizer) else None
+        pair = None
         if maps.blank:
             locs = [Localization(i, i, np.zeros(1)) for i in before]
         else:
             lefts = self.localizer.scorer.window_lefts(keyframe_searches, fused_keyframes)
-            locs = self.localizer.localize(maps, before, lefts)
+            aligned_to = None
+            if belief is not None:
+                predicted = belief.filter.median
+                pair = self._heading_pair(maps, before, keyframe_searches)
+                fused = self.heading.fuse(self._between_keyframes(predicted, before, pair))
+                aligned_to = (predicted, self.localizer.scorer.shifted_lefts(fused))
+            locs = self.localizer.localize(maps, before, lefts, aligned_to=aligned_to)
             self.segments = [loc.segment for loc in locs]
         # 3. The heading against the segment each path is now in (Algorithm 2: was in).
         heading_segments = before if rcfg.algorithm2 else list(self.segments)
@@ -405,7 +465,12 @@ class Repeater:
             again = self.heading.keyframe_searches(maps, heading_segments, moved)
             for p, k in zip(moved, again, strict=True):
                 keyframe_searches[p] = k
-        searches = self.heading.heading_searches(maps, heading_segments, keyframe_searches)
+        if belief is not None and not maps.blank:
+            if pair is None or moved:
+                pair = self._heading_pair(maps, heading_segments, keyframe_searches)
+            searches = self._between_keyframes(belief.place, heading_segments, pair)
+        else:
+            searches = self.heading.heading_searches(maps, heading_segments, keyframe_searches)
         heading_px = 0.0 if maps.blank else self.heading.fuse(searches) / crop.scale
         heading_rad = heading_angle(heading_px, image_width, ccfg)
         # 4. Each path's answer, with its confidence.
@@ -417,30 +482,41 @@ class Repeater:
             paths.append(PathResult(
                 segment=loc.segment, heading_segment=hs, offset_px=search.offset / crop.scale,
                 search=search, localization=loc, confidence=conf,
-                progress=path.progress(loc.segment),
+                progress=(belief.progress if belief is not None
+                          else path.progress(loc.segment)),
             ))
         # 5. The finish rule, then the command (zero where there is nothing to steer by).
-        if not self.finished:
-            self.finished = all(r.segment >= path.n_segments - 1 - rcfg.finish_segments
+        if self.finished:
+            pass
+        elif belief is not None:
+            self.finished = belief.at_end(rcfg.finish_distance_m, ccfg.forward_speed)
+        else:
+            self.finished = all(r.segment >= path.n_segments - 1 - THESIS_FINISH_SEGMENTS
                                 for r, path in zip(paths, self.route.paths, strict=True))
-        curvature = float(np.mean([c[r.segment] for c, r in zip(self._curvature, paths,
-                                                                 strict=True)]))
-        command = steer(heading_rad, ccfg, stop=self.finished or maps.blank, curvature=curvature)
+        if belief is not None:
+            curvature = float(self._frame_curvature[belief.place])
+        else:
+            curvature = float(np.mean([c[r.segment] for c, r in zip(self._curvature, paths,
+                                                                     strict=True)]))
+        remaining = None if belief is None else belief.remaining_m(ccfg.forward_speed)
+        command = steer(heading_rad, ccfg, stop=self.finished or maps.blank, curvature=curvature,
+                        remaining_m=remaining)
         self._last_speed = float(command.linear)
         segs = sorted(r.segment for r in paths)
-        belief = self.localizer if isinstance(self.localizer, BeliefLocalizer) else None
         result = RepeatResult(
             frame=self.frame,
             paths=tuple(paths),
             heading_px=heading_px,
             heading_rad=heading_rad,
-            progress=float(np.mean([r.progress for r in paths])),
+            progress=(belief.progress if belief is not None
+                      else float(np.mean([r.progress for r in paths]))),
             segment=segs[(len(segs) - 1) // 2],
             confidence=0.0 if maps.blank else float(np.mean([r.confidence for r in paths])),
             finished=self.finished,
             blank=maps.blank,
             command=command,
             spread_m=None if belief is None else belief.spread_m,
+            place=None if belief is None else int(belief.place),
         )
         self.frame += 1
         return result

@@ -63,6 +63,10 @@ class PathModel:
     contrast : ndarray, shape (S,)
         Max - min similarity of the keyframe's heading search on its own taught frame: how
         peaked a perfect match looks, used to scale confidence at repeat time.
+    frame_coefficients : ndarray, shape (N, k), or None
+        Each taught frame's coefficients along its segment's principal directions
+        (:func:`~gisthoming.eigensegment.project`), N the path's frames; None for a route
+        written before they were kept.
     heading_keyframes : ndarray, shape (S, Dh), or None
         The heading template of each segment: the descriptor of the keyframe's window on a grid
         of ``TeachConfig.heading_columns`` columns (L2-normalised, same layout as a
@@ -78,6 +82,7 @@ class PathModel:
     start_frames: NDArray[np.int64]
     contrast: FloatArray
     heading_keyframes: FloatArray | None = None
+    frame_coefficients: FloatArray | None = None
 
     def __post_init__(self) -> None:
         if self.keyframes.ndim != 2 or self.components.ndim != 3:
@@ -109,6 +114,12 @@ class PathModel:
             )
         if (self.frame_counts < 1).any() or (np.diff(self.start_frames) < 1).any():
             raise RouteError("segment frame counts must be >= 1 and start frames increasing")
+        c = self.frame_coefficients
+        n = int(self.start_frames[-1] + self.frame_counts[-1])
+        if c is not None and c.shape != (n, k):
+            raise RouteError(
+                f"path array frame_coefficients has shape {c.shape}, expected ({n}, {k})"
+            )
 
     @property
     def n_segments(self) -> int:
@@ -233,27 +244,55 @@ MIN_TAUGHT_SPEED = 0.02
 """m/s: taught frames slower than this give no curvature (turning on the spot)."""
 
 
-def segment_curvature(
-    route: Route, p: int, assumed_speed: float | None = None
+def frame_curvature(
+    route: Route, assumed_speed: float | None = None, smooth: int = 2
 ) -> NDArray[np.float64]:
-    """Mean taught curvature (1/m, positive = left) of each segment of path ``p``.
+    """Taught curvature (1/m, positive = left) at each taught frame.
 
-    From the route's recorded motion: ``turn_rate / forward_speed`` over the segment's frames
-    (frames slower than :data:`MIN_TAUGHT_SPEED` or without recorded motion are left out); 0
-    for a segment with no usable frame, so a route without motion steers on the heading alone.
-    ``assumed_speed`` (m/s) stands in for a speed the route did not record where it knows the
-    turn rate (a camera-only route with visual turn rates, ``teach.visual_rotation``).
+    ``turn_rate / forward_speed`` of the recorded motion, averaged over the usable frames
+    within ``smooth`` frames either side (frames slower than :data:`MIN_TAUGHT_SPEED` or
+    without recorded motion are left out; 0 where none is usable, so a route without motion
+    steers on the heading alone). ``assumed_speed`` (m/s) stands in for a speed the route did
+    not record where it knows the turn rate (a camera-only route with visual turn rates,
+    ``teach.visual_rotation``).
 
     Returns
     -------
-    ndarray, shape (n_segments,)
+    ndarray, shape (n_frames,)
     """
-    motion, path = route.motion, route.paths[p]
+    per_frame, ok = _curvature(route, assumed_speed)
+    kernel = np.ones(2 * max(0, int(smooth)) + 1)
+    total = np.convolve(np.where(ok, per_frame, 0.0), kernel, mode="same")
+    count = np.convolve(ok.astype(np.float64), kernel, mode="same")
+    return np.where(count > 0, total / np.maximum(count, 1.0), 0.0)
+
+
+def _curvature(route: Route, assumed_speed: float | None
+               ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Per-frame ``turn_rate / speed`` and whether it is usable, shape (n_frames,) each."""
+    motion = route.motion
     speed = np.asarray(motion.forward_speed, dtype=np.float64)
     if assumed_speed is not None:
         speed = np.where(np.isfinite(speed), speed, float(assumed_speed))
     ok = np.isfinite(speed) & np.isfinite(motion.turn_rate) & (np.abs(speed) >= MIN_TAUGHT_SPEED)
     per_frame = np.where(ok, np.asarray(motion.turn_rate) / np.where(ok, speed, 1.0), 0.0)
+    return per_frame, ok
+
+
+def segment_curvature(
+    route: Route, p: int, assumed_speed: float | None = None
+) -> NDArray[np.float64]:
+    """Mean taught curvature (1/m, positive = left) of each segment of path ``p``.
+
+    The mean of :func:`frame_curvature`'s unsmoothed values over the segment's usable frames;
+    0 for a segment with none.
+
+    Returns
+    -------
+    ndarray, shape (n_segments,)
+    """
+    per_frame, ok = _curvature(route, assumed_speed)
+    path = route.paths[p]
     bounds = np.append(path.start_frames, route.n_frames)
     out = np.zeros(path.n_segments)
     for i in range(path.n_segments):
@@ -263,15 +302,15 @@ def segment_curvature(
     return out
 
 
-def segment_yaw(route: Route, p: int) -> NDArray[np.float64]:
-    """Taught heading (rad, positive = left, 0 at the first frame) at each segment's start.
+def taught_yaw(route: Route) -> NDArray[np.float64]:
+    """Taught heading (rad, positive = left, 0 at the first frame) at each taught frame.
 
     Integrated from the route's recorded turn rates and timestamps; zeros where either is
     unknown (so a route without recorded motion gets no rotation prior).
 
     Returns
     -------
-    ndarray, shape (n_segments,)
+    ndarray, shape (n_frames,)
     """
     motion = route.motion
     dt = np.diff(np.asarray(motion.timestamps, dtype=np.float64), prepend=np.nan)
@@ -281,4 +320,9 @@ def segment_yaw(route: Route, p: int) -> NDArray[np.float64]:
                     dt * np.roll(rate, 1), 0.0)
     if len(step):
         step[0] = 0.0
-    return np.asarray(np.cumsum(step)[route.paths[p].start_frames], dtype=np.float64)
+    return np.asarray(np.cumsum(step), dtype=np.float64)
+
+
+def segment_yaw(route: Route, p: int) -> NDArray[np.float64]:
+    """:func:`taught_yaw` at the start of each segment of path ``p``, shape (n_segments,)."""
+    return taught_yaw(route)[route.paths[p].start_frames]

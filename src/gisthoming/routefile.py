@@ -1,13 +1,15 @@
 """Reading and writing route files (``.route``): a ZIP of one JSON header and NumPy arrays.
 
-File format, version 2
+File format, version 3
 ----------------------
 A route file is a ZIP archive (members compressed with DEFLATE) that any ZIP tool can open.
 Its **first** member is ``gisthoming-route.json``, a UTF-8 JSON object with the keys:
 
 ``format``             the string ``"gisthoming-route"``.
-``format_version``     the integer ``2`` (version 1 files, written before heading templates,
-                       are read as routes with ``teach.heading_columns = 0``).
+``format_version``     the integer ``3``. Version 2 files (per-path heading templates, no
+                       frame coefficients, no ``layout``) are read as routes segmented each
+                       path on its own (:data:`OLD_SEGMENTATION`); version 1 files, written
+                       before heading templates, as routes with ``teach.heading_columns = 0``.
 ``gisthoming_version`` the version of gisthoming that wrote the file (or ``"unknown"``).
 ``created``            ISO-8601 UTC time of writing, e.g. ``"2024-05-01T12:00:00Z"``.
 ``config``             the full configuration (``Config.to_dict()``; tuples are JSON lists).
@@ -15,6 +17,11 @@ Its **first** member is ``gisthoming-route.json``, a UTF-8 JSON object with the 
 ``metadata``           free-form JSON object (tuples come back as lists).
 ``paths``              one ``{"offset_px": int, "n_segments": S}`` per path, in path order.
 ``storage``            ``"float32"``, ``"float16"`` or ``"q8"`` (``config.teach.storage``).
+``layout``             ``{"heading": H, "union_columns": C, "frame_coefficients": bool}``:
+                       H ``"none"`` (no heading templates), ``"per_path"`` (``path{p}/
+                       heading_keyframes``) or ``"union"`` (``heading/union``: the paths share
+                       their segments and their windows lie on one grid of heading columns, C
+                       columns wide); whether ``path{p}/frame_coefficients`` are stored.
 ``arrays``             ``{name: {"dtype", "shape", "encoding", "sha256"}}`` for every array.
 ``header_sha256``      SHA-256 (hex) of the canonical JSON text of the parsed header ``h``
                        without this key: ``json.dumps(h, sort_keys=True, separators=(",", ":"))``
@@ -39,20 +46,29 @@ name                            shape      stored dtype
 ``path{p}/frame_counts``        (S,)       int32
 ``path{p}/start_frames``        (S,)       int32
 ``path{p}/contrast``            (S,)       float32
-``path{p}/heading_keyframes``   (S, Dh)    storage dtype (``uint8`` for q8); only when
-                                           ``config.teach.heading_columns`` > 0
+``path{p}/heading_keyframes``   (S, Dh)    storage dtype (``uint8`` for q8); layout
+                                           ``"per_path"`` only
+``heading/union``               (S, Du)    storage dtype (``uint8`` for q8); layout
+                                           ``"union"`` only: each cell's filter energies
+                                           L2-normalised; path p's template is its
+                                           ``heading_columns`` columns from column
+                                           ``(left_p - min left) / (window / columns)``
+``path{p}/frame_coefficients``  (N, k)     float16 (float32 under float32 storage), when
+                                           the layout says so: each taught frame's
+                                           coefficients along its segment's directions
 ``motion/timestamps``           (N,)       float64 (NaN where unknown)
 ``motion/forward_speed``        (N,)       float32 (NaN where unknown)
 ``motion/turn_rate``            (N,)       float32 (NaN where unknown)
 ==============================  =========  ===============================================
 
-``Dh = n_filters * heading_columns * grid rows`` (1600 with the defaults).
+``Dh = n_filters * heading_columns * grid rows`` (1600 with the defaults), ``Du`` the same
+with ``C`` columns (2400 with the defaults).
 
 ``encoding`` is ``"raw"`` (the values themselves) except for the descriptor arrays under
 ``q8`` storage, which are ``"q8"``, with extra raw float32 arrays:
 
 * ``path{p}/keyframes_q8_params``, ``path{p}/means_q8_params`` (and
-  ``path{p}/heading_keyframes_q8_params``), shape (S, 2): per row
+  ``path{p}/heading_keyframes_q8_params`` or ``heading/union_q8_params``), shape (S, 2): per row
   ``[lo, scale]``; the value is ``lo + scale * code`` (code the uint8, 0..255).
 * ``path{p}/components_q8_scale``, shape (S, k): the value is ``scale * code`` (code the int8,
   -127..127); all-zero rows have scale 0 and stay exactly zero.
@@ -101,6 +117,7 @@ import struct
 import time
 import zipfile
 import zlib
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -116,7 +133,7 @@ from gisthoming.jsonio import create_temp, place_temp, remove_stale_temps, write
 from gisthoming.route import PathModel, Route, TaughtMotion
 
 FORMAT_NAME = "gisthoming-route"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 HEADER_MEMBER = "gisthoming-route.json"
 
 #: Most taught frames a route may have (about 18 hours at 15 frames per second).
@@ -171,24 +188,112 @@ def _vectors(heading: bool) -> tuple[str, ...]:
     return (*_VECTORS, "heading_keyframes") if heading else _VECTORS
 
 
-def _layout(storage: str, n_paths: int, heading: bool) -> dict[str, tuple[str, str]]:
+def _descriptor_layout(name: str, storage: str) -> dict[str, tuple[str, str]]:
+    """Name -> (dtype, encoding) of one descriptor array and its q8 parameters."""
+    if storage != "q8":
+        return {name: (storage, "raw")}
+    if name.endswith("components"):
+        return {name: ("int8", "q8"), f"{name}_q8_scale": ("float32", "raw")}
+    return {name: ("uint8", "q8"), f"{name}_q8_params": ("float32", "raw")}
+
+
+def _layout(storage: str, n_paths: int, form: _Form) -> dict[str, tuple[str, str]]:
     """Name -> (stored dtype, encoding) of every array of a file, in member order."""
     per_path: dict[str, tuple[str, str]] = {}
-    for name in _vectors(heading):
-        if storage != "q8":
-            per_path[name] = (storage, "raw")
-        elif name == "components":
-            per_path |= {name: ("int8", "q8"), f"{name}_q8_scale": ("float32", "raw")}
-        else:
-            per_path |= {name: ("uint8", "q8"), f"{name}_q8_params": ("float32", "raw")}
+    for name in _vectors(form.heading == "per_path"):
+        per_path |= _descriptor_layout(name, storage)
     per_path |= {
         "eigenvalues": ("float32", "raw"),
         "frame_counts": ("int32", "raw"),
         "start_frames": ("int32", "raw"),
         "contrast": ("float32", "raw"),
     }
+    if form.coefficients:
+        per_path["frame_coefficients"] = ("float32" if storage == "float32" else "float16", "raw")
     out = {f"path{p}/{n}": v for p in range(n_paths) for n, v in per_path.items()}
+    if form.heading == "union":
+        out |= _descriptor_layout("heading/union", storage)
     return out | {f"motion/{n}": (d, "raw") for n, d in _MOTION.items()}
+
+
+@dataclass(frozen=True)
+class _Form:
+    """Which arrays a file holds beyond the per-path segments (from its header's ``layout``).
+
+    ``heading``: ``"none"`` (no heading templates), ``"per_path"`` (one per path and segment)
+    or ``"union"`` (one per segment for the union of the paths' windows, ``union_columns``
+    columns wide); ``coefficients``: whether each path keeps its frames' coefficients.
+    """
+
+    heading: str
+    union_columns: int
+    coefficients: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"heading": self.heading, "union_columns": self.union_columns,
+                "frame_coefficients": self.coefficients}
+
+
+def _union(config: Config) -> tuple[int, tuple[int, ...]] | None:
+    """The heading grid covering every path's window: (columns, each path's first column).
+
+    None where the paths' windows do not lie on one grid of heading columns.
+    """
+    t, width = config.teach, config.image.width
+    w, c = t.window[0], t.heading_columns
+    if c == 0 or t.n_paths < 2 or w % c:
+        return None
+    cell = w // c
+    lefts = [(width - w) // 2 + off for off in t.path_offsets]
+    first = min(lefts)
+    if any((left - first) % cell for left in lefts):
+        return None
+    return (max(lefts) + w - first) // cell, tuple((left - first) // cell for left in lefts)
+
+
+def _form_of(route: Route) -> _Form:
+    """The form :func:`save_route` writes ``route`` in."""
+    t = route.config.teach
+    coefficients = all(p.frame_coefficients is not None
+                       and p.frame_coefficients.shape[0] == route.n_frames for p in route.paths)
+    if t.heading_columns == 0:
+        return _Form("none", 0, coefficients)
+    union = _union(route.config)
+    shared = all(np.array_equal(p.start_frames, route.paths[0].start_frames)
+                 for p in route.paths)
+    if union is None or not shared:
+        return _Form("per_path", 0, coefficients)
+    return _Form("union", union[0], coefficients)
+
+
+def _union_templates(route: Route, columns: int, firsts: tuple[int, ...]) -> NDArray[np.float32]:
+    """The paths' heading templates on one grid, shape (S, F * columns * R).
+
+    Each cell's vector of F filter energies is L2-normalised: the templates' only use, the
+    normalised heading search, divides every cell by its norm first, so that cells taken from
+    different paths agree.
+    """
+    g, c = route.config.gist, route.config.teach.heading_columns
+    f, rows = g.n_filters, g.grid[1]
+    s = route.paths[0].n_segments
+    out = np.zeros((s, f, columns, rows), np.float32)
+    for path, first in reversed(list(zip(route.paths, firsts, strict=True))):
+        assert path.heading_keyframes is not None
+        out[:, :, first : first + c, :] = path.heading_keyframes.reshape(s, f, c, rows)
+    norm = np.sqrt(np.einsum("sfcr,sfcr->scr", out, out))[:, None]
+    out = np.where(norm > 0, out / np.where(norm > 0, norm, 1.0), 0.0)
+    return out.reshape(s, -1)
+
+
+def _path_templates(union: NDArray[np.float32], config: Config, first: int
+                    ) -> NDArray[np.float32]:
+    """One path's heading templates cut from the union grid, L2-normalised, shape (S, Dh)."""
+    g, c = config.gist, config.teach.heading_columns
+    f, rows = g.n_filters, g.grid[1]
+    s = union.shape[0]
+    cut = union.reshape(s, f, -1, rows)[:, :, first : first + c, :].reshape(s, -1)
+    norm = np.linalg.norm(cut, axis=1, keepdims=True)
+    return np.where(norm > 0, cut / np.where(norm > 0, norm, 1.0), 0.0).astype(np.float32)
 
 
 def _sha256(a: NDArray[Any]) -> str:
@@ -219,29 +324,39 @@ def _q8_signed(x: NDArray[Any]) -> tuple[NDArray[np.int8], NDArray[np.float32]]:
     return np.clip(np.rint(x / safe), -127, 127).astype(np.int8), scale
 
 
-def _encode(route: Route) -> dict[str, tuple[NDArray[Any], str]]:
+def _encode_descriptor(out: dict[str, NDArray[Any]], name: str, a: NDArray[Any], storage: str
+                       ) -> None:
+    """Put descriptor array ``a`` under ``name`` (and its q8 parameters) into ``out``."""
+    if storage != "q8":
+        out[name] = a
+    elif name.endswith("components"):
+        out[name], out[f"{name}_q8_scale"] = _q8_signed(a)
+    else:
+        out[name], out[f"{name}_q8_params"] = _q8_unsigned(a)
+
+
+def _encode(route: Route, form: _Form) -> dict[str, tuple[NDArray[Any], str]]:
     """Encode the arrays to store: name -> (array in its stored little-endian dtype, encoding)."""
     storage = route.config.teach.storage
     heading = route.config.teach.heading_columns > 0
     out: dict[str, NDArray[Any]] = {}
     for p, path in enumerate(route.paths):
-        for name in (*_vectors(heading), "eigenvalues", "contrast"):
+        extra = ("frame_coefficients",) if form.coefficients else ()
+        for name in (*_vectors(heading), "eigenvalues", "contrast", *extra):
             if not np.isfinite(getattr(path, name)).all():
                 raise RouteFileError(f"cannot save route: non-finite values in path{p}/{name}")
-        for name in _vectors(heading):
-            a = getattr(path, name)
-            if storage != "q8":
-                out[f"path{p}/{name}"] = a
-            elif name == "components":
-                out[f"path{p}/{name}"], out[f"path{p}/{name}_q8_scale"] = _q8_signed(a)
-            else:
-                out[f"path{p}/{name}"], out[f"path{p}/{name}_q8_params"] = _q8_unsigned(a)
+        for name in _vectors(form.heading == "per_path"):
+            _encode_descriptor(out, f"path{p}/{name}", getattr(path, name), storage)
         out |= {
             f"path{p}/{n}": getattr(path, n)
-            for n in ("eigenvalues", "frame_counts", "start_frames", "contrast")
+            for n in ("eigenvalues", "frame_counts", "start_frames", "contrast", *extra)
         }
+    if form.heading == "union":
+        union = _union(route.config)
+        assert union is not None
+        _encode_descriptor(out, "heading/union", _union_templates(route, *union), storage)
     out |= {f"motion/{n}": getattr(route.motion, n) for n in _MOTION}
-    layout = _layout(storage, route.n_paths, heading)
+    layout = _layout(storage, route.n_paths, form)
     stored: dict[str, tuple[NDArray[Any], str]] = {}
     for name, (dtype, encoding) in layout.items():
         a = np.asarray(out[name])
@@ -257,7 +372,7 @@ def _encode(route: Route) -> dict[str, tuple[NDArray[Any], str]]:
 
 
 def _shapes(
-    config: Config, n_frames: int, segments: list[int]
+    config: Config, n_frames: int, segments: list[int], form: _Form
 ) -> dict[str, tuple[tuple[int, ...], str]]:
     """Name -> (shape, what sets it) of every array of a route of these sizes."""
     d, k = config.gist.size, config.teach.n_components
@@ -270,9 +385,14 @@ def _shapes(
             "heading_keyframes": (s, dh), "keyframes_q8_params": (s, 2),
             "means_q8_params": (s, 2), "heading_keyframes_q8_params": (s, 2),
             "components_q8_scale": (s, k), "eigenvalues": (s, k), "frame_counts": (s,),
-            "start_frames": (s,), "contrast": (s,),
+            "start_frames": (s,), "contrast": (s,), "frame_coefficients": (n_frames, k),
         }  # fmt: skip
         out |= {f"path{p}/{n}": (shape, why) for n, shape in per_path.items()}
+    if form.heading == "union" and segments:
+        du = config.gist.n_filters * form.union_columns * config.gist.grid[1]
+        why = f"{segments[0]} segments, {form.union_columns} union columns"
+        out |= {"heading/union": ((segments[0], du), why),
+                "heading/union_q8_params": ((segments[0], 2), why)}
     return out | {f"motion/{n}": ((n_frames,), f"{n_frames} frames") for n in _MOTION}
 
 
@@ -370,7 +490,8 @@ def save_route(route: Route, path: str | os.PathLike[str]) -> int:
     dest = Path(path)
     start = time.time()
     _check_route(route)
-    arrays = _encode(route)
+    form = _form_of(route)
+    arrays = _encode(route, form)
     content = sum(a.nbytes for a, _ in arrays.values())
     if content > MAX_ARRAY_BYTES:
         raise RouteFileError(
@@ -393,6 +514,7 @@ def save_route(route: Route, path: str | os.PathLike[str]) -> int:
         "metadata": route.metadata,
         "storage": route.config.teach.storage,
         "paths": [{"offset_px": int(p.offset_px), "n_segments": p.n_segments} for p in route.paths],
+        "layout": form.to_dict(),
         "arrays": {
             n: {
                 "dtype": a.dtype.name,
@@ -549,6 +671,9 @@ def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
         if version == 1 and isinstance(data.get("teach"), dict):
             # Version 1 predates heading templates: such a route has none.
             data = {**data, "teach": {"heading_columns": 0, **data["teach"]}}
+        if version <= 2 and isinstance(data.get("teach"), dict):
+            # Versions 1 and 2 segmented each path on its own, without length bounds.
+            data = {**data, "teach": {**OLD_SEGMENTATION, **data["teach"]}}
         # Repeat-time options of earlier versions map onto this version's (or are dropped).
         config = Config.from_dict(upgrade_config_dict(data))
     except (ConfigError, TypeError, ValueError, AttributeError, OverflowError,
@@ -589,7 +714,43 @@ def _header(zf: zipfile.ZipFile, path: Path) -> tuple[dict[str, Any], Config]:
                 f"corrupt header: paths[{p}].n_segments {info['n_segments']} is not in "
                 f"1..{most} (n_frames {n_frames}, at most {MAX_SEGMENTS})",
             )
+    header["layout"] = _read_form(header, config, version, path).to_dict()
     return header, config
+
+
+#: How routes of format versions 1 and 2 were segmented, in this version's teach options.
+OLD_SEGMENTATION: dict[str, Any] = {"shared_segments": False, "segment_m": [0.0, 0.0],
+                                    "segment_frames": [0, 0]}
+
+
+def _read_form(header: dict[str, Any], config: Config, version: int, path: Path) -> _Form:
+    """The file's :class:`_Form`, from its ``layout`` (version 3).
+
+    Versions 1 and 2 hold per-path heading templates where the configuration has them, and no
+    frame coefficients.
+    """
+    heading = config.teach.heading_columns > 0
+    if version <= 2:
+        return _Form("per_path" if heading else "none", 0, False)
+    layout = header.get("layout")
+    if not isinstance(layout, dict) or set(layout) != {"heading", "union_columns",
+                                                         "frame_coefficients"}:
+        raise _fail(path, "corrupt header: missing or invalid 'layout'")
+    form = _Form(layout["heading"], layout["union_columns"], layout["frame_coefficients"])
+    if type(form.coefficients) is not bool or type(form.union_columns) is not int:
+        raise _fail(path, "corrupt header: invalid 'layout'")
+    allowed = ("per_path", "union") if heading else ("none",)
+    if form.heading not in allowed:
+        raise _fail(path, f"corrupt header: layout heading {form.heading!r} with "
+                    f"teach.heading_columns = {config.teach.heading_columns}")
+    union = _union(config)
+    if form.heading == "union" and (union is None or form.union_columns != union[0]
+                                    or len({p["n_segments"] for p in header["paths"]}) != 1):
+        raise _fail(path, "corrupt header: layout heading 'union' does not fit the paths "
+                    "and configuration")
+    if form.heading != "union" and form.union_columns != 0:
+        raise _fail(path, "corrupt header: layout union_columns without a union heading")
+    return form
 
 
 def read_header(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -632,13 +793,16 @@ def _arrays(
     Every declared shape is checked against the segments, frames and configuration, and their
     total against the file's size, before any member is decompressed.
     """
-    heading = config.teach.heading_columns > 0
-    layout = _layout(header["storage"], len(header["paths"]), heading)
+    form = _Form(**{"heading": header["layout"]["heading"],
+                    "union_columns": header["layout"]["union_columns"],
+                    "coefficients": header["layout"]["frame_coefficients"]})
+    layout = _layout(header["storage"], len(header["paths"]), form)
     entries: dict[str, Any] = header["arrays"]
     if set(entries) != set(layout):
         extra = sorted(set(entries) ^ set(layout))
         raise _fail(path, f"corrupt header: array list does not match the format ({extra[0]})")
-    shapes = _shapes(config, header["n_frames"], [p["n_segments"] for p in header["paths"]])
+    shapes = _shapes(config, header["n_frames"], [p["n_segments"] for p in header["paths"]],
+                     form)
     for name, (dtype, encoding) in layout.items():
         entry = entries[name]
         shape, why = shapes[name]
@@ -709,7 +873,7 @@ def _decode(arrays: dict[str, NDArray[Any]], base: str, name: str, storage: str)
     a = arrays[f"{base}/{name}"].astype(np.float32)
     if storage != "q8":
         return a
-    if name == "components":
+    if name.endswith("components"):
         a *= arrays[f"{base}/{name}_q8_scale"][..., None]
         return a
     params = arrays[f"{base}/{name}_q8_params"]
@@ -723,6 +887,10 @@ def _route(
 ) -> Route:
     """Build the :class:`Route` from checked arrays."""
     n_frames = header["n_frames"]
+    layout = header["layout"]
+    union = (_decode(arrays, "heading", "union", header["storage"])
+             if layout["heading"] == "union" else None)
+    firsts = _union(config)
     try:
         paths = []
         for p, info in enumerate(header["paths"]):
@@ -732,11 +900,19 @@ def _route(
             problem = _check_segments(starts, counts, n_frames, base)
             if problem is not None:
                 raise _fail(path, f"corrupt: {problem}")
-            vectors = _vectors(config.teach.heading_columns > 0)
+            if union is not None and not np.array_equal(starts, arrays["path0/start_frames"]):
+                raise _fail(path, f"corrupt: {base}/start_frames differ from path0's in a "
+                            "route with one heading template per segment")
+            vectors = _vectors(layout["heading"] == "per_path")
             fields = {n: _decode(arrays, base, n, storage) for n in vectors}
+            if union is not None and firsts is not None:
+                fields["heading_keyframes"] = _path_templates(union, config, firsts[1][p])
             fields |= {
                 n: arrays[f"{base}/{n}"].astype(np.float32) for n in ("eigenvalues", "contrast")
             }
+            if layout["frame_coefficients"]:
+                fields["frame_coefficients"] = arrays[f"{base}/frame_coefficients"].astype(
+                    np.float32)
             for n, a in fields.items():
                 if not np.isfinite(a).all():
                     raise _fail(path, f"corrupt: non-finite values in {base}/{n}")

@@ -1,9 +1,21 @@
 """Teaching a route from a stream of frames (thesis 3.1, Algorithm 1, Fig. 4.4).
 
-Each path (a gist window at its own horizontal offset) segments the stream on its own: a new
-segment starts when the angle between the current descriptor and the segment's keyframe exceeds
-``TeachConfig.threshold_rad``. When a segment closes, its descriptors are reduced to an
+A new segment starts when the angle between the current descriptor and the segment's keyframe
+exceeds ``TeachConfig.threshold_rad``. When a segment closes, its descriptors are reduced to an
 eigensegment (mean + top-k principal directions).
+
+The thesis (``Config.thesis()``) lets each path (a gist window at its own horizontal offset)
+segment the stream on its own at 0.1 rad. gisthoming's defaults (``docs/method.md``):
+
+* the paths segment together (``teach.shared_segments``), on the mean of their angles, so that
+  a segment is one stretch of the route for every path and the route stores one heading template
+  per segment for the union of the paths' windows (:mod:`gisthoming.routefile`);
+* at 0.25 rad, within a shortest and longest length (``teach.segment_m``, 0.15-2 m of taught
+  distance where the frames carry stamps and speeds; ``teach.segment_frames``, at most 60
+  frames otherwise): where the view changes fast (a turn, objects close by) segments stay
+  short, down to the shortest bound; along a uniform stretch they grow to the longest. Without
+  a distance there is no shortest bound in frames: how far apart frames are (a video, a folder
+  of photos taken every few metres) is not known.
 
 Departures from Algorithm 1 as printed, implementing what the text describes:
 
@@ -34,7 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.config import Config
-from gisthoming.eigensegment import fit_eigensegment
+from gisthoming.eigensegment import fit_eigensegment, project
 from gisthoming.errors import RouteError
 from gisthoming.gist import GistExtractor
 from gisthoming.gistmaps import GistMaps
@@ -56,7 +68,6 @@ def descriptor_angle(a: FloatArray, b: FloatArray) -> float:
 @dataclass
 class _PathBuilder:
     window: Window
-    threshold: float
     k: int
     heading_columns: int = 0
     keyframes: list[FloatArray] = field(default_factory=list)
@@ -65,15 +76,20 @@ class _PathBuilder:
     components: list[FloatArray] = field(default_factory=list)
     eigenvalues: list[FloatArray] = field(default_factory=list)
     counts: list[int] = field(default_factory=list)
+    coefficients: list[FloatArray] = field(default_factory=list)
     starts: list[int] = field(default_factory=list)
     contrast: list[float] = field(default_factory=list)
     current: list[FloatArray] = field(default_factory=list)
 
-    def add(self, d: FloatArray, maps: GistMaps, frame: int) -> bool:
-        """Add one descriptor; return True if it started a new segment."""
-        if self.keyframes and descriptor_angle(d, self.keyframes[-1]) <= self.threshold:
+    def angle(self, d: FloatArray) -> float:
+        """Angle (rad) of ``d`` from the current segment's keyframe (pi/2 before the first)."""
+        return descriptor_angle(d, self.keyframes[-1]) if self.keyframes else math.pi / 2
+
+    def add(self, d: FloatArray, maps: GistMaps, frame: int, new: bool) -> None:
+        """Add one descriptor, starting a new segment with it if ``new`` (or if none yet)."""
+        if self.keyframes and not new:
             self.current.append(d)
-            return False
+            return
         if self.keyframes:
             self._close()
         self.keyframes.append(d)
@@ -85,10 +101,11 @@ class _PathBuilder:
         sim = maps.similarity_curve(d, self.window.search_lefts, self.window.width)
         self.contrast.append(float(sim.max() - sim.min()) if sim.size else 0.0)
         self.current = [d]
-        return True
 
     def _close(self) -> None:
-        seg = fit_eigensegment(np.stack(self.current), self.k)
+        frames = np.stack(self.current)
+        seg = fit_eigensegment(frames, self.k)
+        self.coefficients.append(project(frames, seg))
         self.means.append(seg.mean)
         self.components.append(seg.components)
         self.eigenvalues.append(seg.eigenvalues)
@@ -110,6 +127,7 @@ class _PathBuilder:
             heading_keyframes=(
                 np.stack(self.heading).astype(np.float32) if self.heading_columns else None
             ),
+            frame_coefficients=np.concatenate(self.coefficients).reshape(-1, self.k),
         )
 
 
@@ -144,10 +162,14 @@ class Teacher:
         self.extractor = GistExtractor(self.config.image, self.config.gist, t.window[1])
         self.windows = path_windows(self.config.image.width, t.window[0], t.path_offsets, None)
         self._paths = [
-            _PathBuilder(w, t.threshold_rad, t.n_components, t.heading_columns)
+            _PathBuilder(w, t.n_components, t.heading_columns)
             for w in self.windows
         ]
         self._n = 0
+        # Taught distance so far (the speed of frame k - 1 acts until frame k), while every
+        # frame has had a stamp and a speed; None once one has not.
+        self._distance: float | None = 0.0
+        self._seg_start_m = [0.0] * len(self._paths)
         self._blank = 0
         self._input_size: tuple[int, int] | None = None
         self._sizes_differ = 0
@@ -194,15 +216,63 @@ class Teacher:
             self._blank += 1
             return TeachStep(self._n, (False,) * len(self._paths), True)
         width = self.config.teach.window[0]
-        flags = tuple(
-            p.add(maps.descriptor(p.window.left, width), maps, self._n) for p in self._paths
-        )
+        descriptors = [maps.descriptor(p.window.left, width) for p in self._paths]
+        self._advance_distance(timestamp, forward_speed)
+        flags = self._new_segments(descriptors)
+        for p, d, new in zip(self._paths, descriptors, flags, strict=True):
+            p.add(d, maps, self._n, new)
         self._motion.append((_nan(timestamp), _nan(forward_speed), _nan(turn_rate)))
         self._rates_given |= turn_rate is not None
         if self.config.teach.visual_rotation and not self._rates_given:
             self._visual_turn_rate(maps, timestamp)
         self._n += 1
         return TeachStep(self._n - 1, flags, False)
+
+    def _advance_distance(self, timestamp: float | None, speed: float | None) -> None:
+        """Move the taught distance on to this frame (None once a stamp or speed is missing)."""
+        if self._distance is None:
+            return
+        if timestamp is None or speed is None or not (math.isfinite(timestamp)
+                                                       and math.isfinite(speed)):
+            self._distance = None
+            return
+        if self._motion:
+            t, v, _ = self._motion[-1]
+            if not (math.isfinite(t) and math.isfinite(v)) or timestamp < t:
+                self._distance = None
+                return
+            self._distance += abs(v) * (timestamp - t)
+
+    def _new_segments(self, descriptors: list[FloatArray]) -> tuple[bool, ...]:
+        """Whether each path starts a new segment at this frame.
+
+        A path starts one when its view is more than ``teach.threshold_rad`` from its
+        keyframe (with ``teach.shared_segments``: when the paths' mean angle is, and then all
+        together), once the segment is as long as the shortest bound, and always once it
+        reaches the longest. The bounds are ``teach.segment_m`` (taught metres) while every
+        frame so far has had a stamp and a speed, ``teach.segment_frames`` otherwise.
+        """
+        t = self.config.teach
+        angles = [p.angle(d) for p, d in zip(self._paths, descriptors, strict=True)]
+        if t.shared_segments:
+            angles = [float(np.mean(angles))] * len(angles)
+        flags = []
+        for k, (p, a) in enumerate(zip(self._paths, angles, strict=True)):
+            if not p.keyframes:
+                flags.append(True)
+                continue
+            if self._distance is not None:
+                length: float = self._distance - self._seg_start_m[k]
+                shortest, longest = t.segment_m
+            else:
+                length = self._n - p.starts[-1]
+                shortest, longest = t.segment_frames
+            flags.append((a > t.threshold_rad and length >= shortest)
+                         or (longest > 0 and length >= longest))
+        for k, new in enumerate(flags):
+            if new and self._distance is not None:
+                self._seg_start_m[k] = self._distance
+        return tuple(flags)
 
     def _visual_turn_rate(self, maps: GistMaps, timestamp: float | None) -> None:
         """Estimate the previous frame's turn rate from how far its view moved sideways.

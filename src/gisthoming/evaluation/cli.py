@@ -64,7 +64,7 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
                      help="with --ground-truth same: frames either side that count as "
                      "correct (default 0)")
     loc.add_argument("--threshold", type=float, metavar="RAD",
-                     help="segmentation threshold of every taught route (default 0.1 rad)")
+                     help="segmentation threshold of every taught route (default 0.25 rad)")
     loc.add_argument("--config", metavar="FILE.json",
                      help="gisthoming configuration sections every method starts from, as for "
                      "'gisthoming teach --config' (e.g. {\"repeat\": {\"pace_change\": 0.1}})")

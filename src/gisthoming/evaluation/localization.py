@@ -15,8 +15,9 @@ Methods (all in one pass over the query frames):
     that the views estimate along with the place. *Tracking* starts at segment 0; *global*
     starts with the belief spread over the whole route
     (:meth:`~gisthoming.repeat.Repeater.reset` with ``anywhere=True``), so the views must find
-    the place. Each path answers with its current
-    segment; both modes answer with the lower median over the paths of the paths' answers.
+    the place. It answers with the reference frame its progress belief places the query at
+    (:attr:`~gisthoming.repeat.RepeatResult.place`), so a long segment gets no credit for its
+    length.
 ``eigensegment-k2``, ``eigensegment-k10``, ``eigensegment-k50``
     The views frame by frame, with ``teach.n_components`` = 2, 10, 50 (thesis Fig. 4.3; with
     the default ``n_components = 2``, ``eigensegment-k2`` is the ``gisthoming`` route).
@@ -324,6 +325,7 @@ class _RouteRun:
     route: Route
     repeater: Repeater
     middles: list[IntArray]  # per path, shape (S_p,): reference frame of each segment's middle
+    used: IntArray  # reference frame of each taught frame
     global_answers: list[list[int]] = field(default_factory=list)  # per query: per path
     tracking_answers: list[list[int]] = field(default_factory=list)
 
@@ -352,7 +354,7 @@ def _route_run(name: str, route: Route, used: IntArray, config: Config | None = 
                ) -> _RouteRun:
     middles = [used[segment_middle_frames(p.start_frames, p.frame_counts)] for p in route.paths]
     repeat = None if config is None else config.repeat
-    return _RouteRun(name, route, Repeater(route, repeat=repeat), middles)
+    return _RouteRun(name, route, Repeater(route, repeat=repeat), middles, used)
 
 
 def evaluate_localization(
@@ -516,8 +518,11 @@ def evaluate_localization(
         for run, rep, answers, travelled in belief_runs:
             res = rep.step_maps(maps, crop, image_width=int(image.shape[1]),
                                 travelled=0.0 if qi == 0 else travelled)
-            answers.append([int(m[r.segment]) for m, r in zip(run.middles, res.paths,
-                                                              strict=True)])
+            if res.place is not None:  # the belief's taught frame
+                answers.append([int(run.used[res.place])] * len(res.paths))
+            else:
+                answers.append([int(m[r.segment]) for m, r in zip(run.middles, res.paths,
+                                                                  strict=True)])
         # Keyframes: global and within [i - behind, i + ahead] of the previous answer.
         kf_sims = [keyframe_similarity(d, p) for d, p in zip(descriptors, paths, strict=True)]
         kf_global.append(

@@ -81,7 +81,7 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--paths", type=_offsets, metavar="PX,PX,...",
                    help="window centre offsets in px (default -75,0,75; 0 = one path)")
     s.add_argument("--threshold", type=float, metavar="RAD",
-                   help="segment threshold of the taught route in rad (default 0.1)")
+                   help="segment threshold of the taught route in rad (default 0.25)")
     s.add_argument("--config", metavar="FILE.json",
                    help="gisthoming configuration sections, as for 'gisthoming teach --config'")
     s.add_argument("--thesis", action="store_true",
@@ -295,14 +295,19 @@ def _number(value: float | None, spec: str) -> str:
 
 def table(report: Any) -> str:
     """The printed result table of a :class:`~gisthoming.sim.experiment.Report`."""
+    from gisthoming.sim.scoring import EARLY_FINISH_M
+
     s = report.summary
     d = report.to_dict(per_trial=False)
     ending = f" ({report.ending} ending)" if report.ending not in (None, "corridor") else ""
+    kb_per_m = None if d["bytes_per_m"] is None else d["bytes_per_m"] / 1024
     lines = [
         f"{report.scenario}{ending}: taught {d['path_length_m']:.1f} m in {d['teach_frames']} "
         "frames "
         f"({d['settings']['teach_lighting']}), {d['segments']} segments per path "
-        f"({_number(d['segments_per_m'], '.1f')}/m), route {report.route_bytes / 1024:.0f} KB; "
+        f"({_number(d['segments_per_m'], '.1f')}/m), route {report.route_bytes / 1024:.0f} KB = "
+        f"{d['bytes_per_segment'] / 1024:.1f} KB per segment, "
+        f"{_number(kb_per_m, '.0f')} KB/m; "
         "repeated "
         f"{s.trials}x ({d['settings']['repeat_lighting']})",
         f"{'trial':>5} {'ok':>3} {'xtrack mean':>11} {'xtrack max':>10} {'goal err':>8} "
@@ -320,7 +325,10 @@ def table(report: Any) -> str:
     lines.append(
         f"success {s.successes}/{s.trials} ({s.success_rate:.0%}); cross-track mean "
         f"{s.cross_track_mean_m:.3f} m, max {s.cross_track_max_m:.3f} m; median goal error "
-        f"{s.goal_error_m:.2f} m"
+        f"{s.goal_error_m:.2f} m; "
+        + ("no trial declared itself finished" if s.finish_short_max_m is None else
+           f"declared finished at most {s.finish_short_max_m:.2f} m short of the goal, "
+           f"{s.early_finishes} more than {EARLY_FINISH_M:g} m short")
     )
     lines.append(
         f"per frame: render {tt['render_ms']:.1f} ms (teach) / {rt['render_ms']:.1f} ms "

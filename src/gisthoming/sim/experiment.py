@@ -25,9 +25,9 @@ from gisthoming.sim.runs import (
     Trial,
     TrialConfig,
     repeat_trial,
+    saved_route,
     teach_run,
 )
-from gisthoming.sim.runs import route_bytes as measure_route_bytes
 from gisthoming.sim.scoring import Polyline, Summary, summarize
 
 ProgressFactory = Callable[[int | None, str], Any]
@@ -85,7 +85,9 @@ class Report:
     trials : list of Trial
     summary : Summary
     route_bytes : int
-        Size of the route file.
+        Size of the route file (``to_dict`` adds ``bytes_per_segment``, per mean segments per
+        path as ``gisthoming info`` counts it, and ``bytes_per_m``, per metre of the taught
+        path).
     settings : dict
         What was run (seed, offsets, noise, camera, repeat options).
     teach_timing, repeat_timing : Timing
@@ -112,6 +114,8 @@ class Report:
     def to_dict(self, *, per_trial: bool = True) -> dict[str, Any]:
         """JSON-ready summary (the ``--json`` output)."""
         length = self.teach.length_m
+        segments = self.teach.route.segments
+        finish_short = self.summary.finish_short_max_m
         out: dict[str, Any] = {
             "scenario": self.scenario,
             "ending": self.ending,
@@ -121,11 +125,15 @@ class Report:
             "cross_track_mean_m": round(self.summary.cross_track_mean_m, 4),
             "cross_track_max_m": round(self.summary.cross_track_max_m, 4),
             "goal_error_m": round(self.summary.goal_error_m, 4),
+            "finish_short_max_m": None if finish_short is None else round(finish_short, 4),
+            "early_finishes": self.summary.early_finishes,
             "route_bytes": self.route_bytes,
+            "bytes_per_segment": round(self.route_bytes / (sum(segments) / len(segments)), 1),
             "segments": self.segments,
             "segments_per_path": list(self.teach.route.segments),
             "path_length_m": round(length, 3),
             "segments_per_m": round(self.segments / length, 3) if length > 0 else None,
+            "bytes_per_m": round(self.route_bytes / length, 1) if length > 0 else None,
             "teach_frames": self.teach.timing.frames,
             "teach_collisions": self.teach.collisions,
             "timing": {
@@ -201,6 +209,9 @@ def run_experiment(
         finally:
             if bar is not None:
                 bar.close()
+    # Every trial repeats the route as saved and loaded, as a robot would.
+    stored, n_bytes = saved_route(taught.route)
+    taught = dataclasses.replace(taught, route=stored)
     observers = list(watch(taught.route, taught.trajectory)) if watch is not None else []
     results: list[Trial] = []
     repeat_timing = Timing()
@@ -227,7 +238,7 @@ def run_experiment(
     return Report(
         scenario=teach_scene.name, ending=ending, teach=taught, trials=results,
         summary=summarize([t.score for t in results]),
-        route_bytes=measure_route_bytes(taught.route), settings=settings,
+        route_bytes=n_bytes, settings=settings,
         teach_timing=taught.timing, repeat_timing=repeat_timing,
     )
 

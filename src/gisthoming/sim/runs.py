@@ -32,7 +32,7 @@ from gisthoming.config import Config, RepeatConfig, SafetyConfig
 from gisthoming.loop import Action, Observer, RobotLoop
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
-from gisthoming.routefile import save_route
+from gisthoming.routefile import load_route, save_route
 from gisthoming.sim.engine import CameraConfig, Simulator
 from gisthoming.sim.robot import DiffDrive, DriveConfig, PathFollower, Pose, offset_pose, start_pose
 from gisthoming.sim.scoring import Polyline, SuccessCriteria, TrialScore, score_trial
@@ -150,6 +150,8 @@ class Trial:
     start : Pose
         The perturbed start pose.
     score : TrialScore
+        Its ``finish_short_m`` is how far before the goal the robot loop's action was first
+        ``finished`` (None if it never was).
     trajectory : ndarray, shape (n_frames, 3)
     segments : ndarray of int, shape (n_frames,)
         Median segment over paths, per frame.
@@ -289,6 +291,7 @@ def repeat_trial(
     abort_m = tc.abort_factor * tc.criteria.path_tolerance_m
     timing, poses, segments, heading = Timing(), [], [], []
     collisions, stopped = 0, "timed out"
+    finished_at: int | None = None  # the first frame whose action was ``finished``
     t_start = time.perf_counter()
     try:
         for k in range(limit):
@@ -307,7 +310,7 @@ def repeat_trial(
             if progress is not None:
                 progress.update(1)
             if step.action is Action.FINISHED:
-                stopped = "finished"
+                stopped, finished_at = "finished", len(poses) - 1
                 break
             if float(path.project([[pose.x, pose.y]])[0][0]) > abort_m:
                 stopped = "left the route"
@@ -322,7 +325,7 @@ def repeat_trial(
     score = score_trial(
         taught.trajectory, traj, criteria=tc.criteria, segments_reached=reached,
         segments=int(np.median(taught.route.segments)),
-        stopped_because=None if stopped == "finished" else stopped,
+        stopped_because=None if stopped == "finished" else stopped, finished_at=finished_at,
     )
     return Trial(index, start, score, traj, np.asarray(segments, dtype=np.int64),
                  np.asarray(heading), collisions, timing,
@@ -331,5 +334,14 @@ def repeat_trial(
 
 def route_bytes(route: Route) -> int:
     """Size of the route file gisthoming writes for ``route``."""
+    return saved_route(route)[1]
+
+
+def saved_route(route: Route) -> tuple[Route, int]:
+    """``route`` as a robot gets it, and the size of its file in bytes.
+
+    The route is written to a route file and read back, its storage's rounding included.
+    """
     with tempfile.TemporaryDirectory() as tmp:
-        return save_route(route, Path(tmp) / "route.route")
+        n_bytes = save_route(route, Path(tmp) / "route.route")
+        return load_route(Path(tmp) / "route.route"), n_bytes

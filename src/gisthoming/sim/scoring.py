@@ -22,6 +22,10 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
+EARLY_FINISH_M = 0.3
+"""A repeat that declares itself finished more than this many metres before the goal finished
+early (:attr:`Summary.early_finishes`)."""
+
 
 @dataclass(frozen=True)
 class SuccessCriteria:
@@ -144,6 +148,13 @@ class TrialScore:
         Frames the repeat ran.
     reason : str
         ``"reached the goal"``, or why the trial failed.
+    finish_along_m : float or None
+        Arc length along the taught path at the first frame gisthoming declared the route
+        finished (the robot loop's ``finished`` action), past the goal measured along the
+        path's last leg; None if it never did.
+    finish_short_m : float or None
+        ``path_length_m - finish_along_m``: how far before the goal the repeat declared itself
+        finished (negative: beyond the goal); None if it never did.
     """
 
     success: bool
@@ -156,6 +167,8 @@ class TrialScore:
     segments: int
     frames: int
     reason: str
+    finish_along_m: float | None = None
+    finish_short_m: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (floats rounded to mm)."""
@@ -170,6 +183,7 @@ def score_trial(
     segments_reached: int = 0,
     segments: int = 0,
     stopped_because: str | None = None,
+    finished_at: int | None = None,
 ) -> TrialScore:
     """Score a repeat trajectory against the taught one.
 
@@ -185,6 +199,11 @@ def score_trial(
     stopped_because : str, optional
         Why the run ended early (e.g. ``"timed out"``); such a run is not a success unless it
         still ends within the goal tolerance.
+    finished_at : int, optional
+        Index in ``repeated`` of the first frame at which gisthoming declared the route
+        finished; scored as ``finish_along_m`` (that pose's arc length along the taught path,
+        from its closest point, or beyond the goal along the last leg) and ``finish_short_m``.
+        None: it never finished.
 
     Returns
     -------
@@ -194,6 +213,11 @@ def score_trial(
     path = Polyline(taught)
     rep = check_xy(repeated, "repeat trajectory")
     distance, along = path.project(rep)
+    if finished_at is not None and not 0 <= finished_at < len(rep):
+        raise ValueError(f"finished_at {finished_at} is not a frame of the repeat "
+                         f"(0 to {len(rep) - 1})")
+    finish_along = None if finished_at is None else _along_beyond(path, rep[finished_at],
+                                                                   float(along[finished_at]))
     goal = path.points[-1]
     goal_error = float(np.linalg.norm(rep[-1] - goal))
     worst = float(distance.max())
@@ -220,7 +244,23 @@ def score_trial(
         segments=int(segments),
         frames=len(rep),
         reason=reason,
+        finish_along_m=finish_along,
+        finish_short_m=None if finish_along is None else path.length - finish_along,
     )
+
+
+def _along_beyond(path: Polyline, point: FloatArray, along: float) -> float:
+    """``along`` (``point``'s arc length on ``path``), extended past the goal along the last leg.
+
+    A point whose closest path point is the goal gets ``length + `` its distance past the goal
+    along the direction of the path's last leg, so a repeat declared finished beyond the goal
+    scores a negative ``finish_short_m``.
+    """
+    if len(path.points) < 2 or along < path.length:
+        return along
+    leg = path.points[-1] - path.points[-2]
+    past = float(np.dot(point - path.points[-1], leg) / np.linalg.norm(leg))
+    return path.length + max(past, 0.0)
 
 
 @dataclass(frozen=True)
@@ -238,6 +278,12 @@ class Summary:
         Largest cross-track error of any trial.
     goal_error_m : float
         Median final goal error.
+    finish_short_max_m : float or None
+        Largest ``finish_short_m`` of the trials that declared themselves finished (None if
+        none did).
+    early_finishes : int
+        Trials that declared themselves finished more than :data:`EARLY_FINISH_M` before the
+        goal.
     """
 
     trials: int
@@ -246,6 +292,8 @@ class Summary:
     cross_track_mean_m: float
     cross_track_max_m: float
     goal_error_m: float
+    finish_short_max_m: float | None = None
+    early_finishes: int = 0
 
 
 def summarize(scores: Sequence[TrialScore]) -> Summary:
@@ -253,6 +301,7 @@ def summarize(scores: Sequence[TrialScore]) -> Summary:
     if not scores:
         raise ValueError("no trials to summarize")
     wins = sum(s.success for s in scores)
+    short = [s.finish_short_m for s in scores if s.finish_short_m is not None]
     return Summary(
         trials=len(scores),
         successes=wins,
@@ -260,4 +309,6 @@ def summarize(scores: Sequence[TrialScore]) -> Summary:
         cross_track_mean_m=float(np.mean([s.cross_track_mean_m for s in scores])),
         cross_track_max_m=float(max(s.cross_track_max_m for s in scores)),
         goal_error_m=float(np.median([s.goal_error_m for s in scores])),
+        finish_short_max_m=max(short) if short else None,
+        early_finishes=sum(v > EARLY_FINISH_M for v in short),
     )

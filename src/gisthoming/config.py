@@ -177,7 +177,7 @@ class TeachConfig:
         True, "the paths start their segments together, when the mean of their views' angles "
               "from their keyframes exceeds threshold_rad (false: each path on its own, thesis)")
     segment_m: tuple[float, float] = option(
-        (0.15, 1.0), "shortest and longest segment in metres of taught distance, for frames "
+        (0.15, 2.0), "shortest and longest segment in metres of taught distance, for frames "
                      "with recorded speeds and stamps (0 = no bound; thesis: 0, 0)")
     segment_frames: tuple[int, int] = option(
         (0, 60), "shortest and longest segment in taught frames, for frames without recorded "

@@ -10,7 +10,7 @@ segment the stream on its own at 0.1 rad. gisthoming's defaults (``docs/method.m
 * the paths segment together (``teach.shared_segments``), on the mean of their angles, so that
   a segment is one stretch of the route for every path and the route stores one heading template
   per segment for the union of the paths' windows (:mod:`gisthoming.routefile`);
-* at 0.25 rad, within a shortest and longest length (``teach.segment_m``, 0.15-1 m of taught
+* at 0.25 rad, within a shortest and longest length (``teach.segment_m``, 0.15-2 m of taught
   distance where the frames carry stamps and speeds; ``teach.segment_frames``, at most 60
   frames otherwise): where the view changes fast (a turn, objects close by) segments stay
   short, down to the shortest bound; along a uniform stretch they grow to the longest. Without

@@ -934,7 +934,7 @@ def test_help_texts_are_plain_text() -> None:
     [
         (["bench"], ["ms", "one thread", "reference"]),
         (["info"], ["motion", "size per segment"]),
-        (["teach"], ["(default 0.1)", "(default 2)", "(default float16)", "(default -75,0,75"]),
+        (["teach"], ["(default 0.25)", "(default 2)", "(default q8)", "(default -75,0,75"]),
         (["evaluate"], ["localization", "heading"]),
         (["simulate"], ["goal (default 0.5)", "taught path (default 1.0)", "exit status"]),
         (["demo"], ["(default turn)", "(default gisthoming-demo)"]),

@@ -222,3 +222,26 @@ def test_global_localization_and_keyframe_comparison() -> None:
     kf = keyframe_similarity(v, path)
     assert kf.shape == (s,) and int(np.argmax(kf)) == 5
     assert np.all(keyframe_similarity(np.zeros(d, np.float32), path) == 0)
+
+
+def test_frame_coefficients_reconstruct_their_frames() -> None:
+    """A segment of k + 1 frames lies in its eigensegment: each frame's own coefficients give
+    it back; with more frames than that, a frame's own reconstruction is its nearest."""
+    from gisthoming.eigensegment import frame_reconstructions, project
+
+    rng = np.random.default_rng(3)
+    frames = rng.uniform(0.0, 1.0, (3, 40))
+    frames /= np.linalg.norm(frames, axis=1, keepdims=True)
+    seg = fit_eigensegment(frames, 2)
+    c = project(frames, seg)
+    assert c.shape == (3, 2)
+    r = frame_reconstructions(np.repeat(seg.mean[None], 3, 0),
+                              np.repeat(seg.components[None], 3, 0), c)
+    np.testing.assert_allclose(r, frames, atol=1e-5)
+    many = rng.uniform(0.0, 1.0, (12, 40)) + np.linspace(0, 1, 12)[:, None] * rng.uniform(0, 1, 40)
+    seg = fit_eigensegment(many, 2)
+    r = frame_reconstructions(np.repeat(seg.mean[None], 12, 0),
+                              np.repeat(seg.components[None], 12, 0), project(many, seg))
+    unit = many / np.linalg.norm(many, axis=1, keepdims=True)
+    nearest = np.argmax(unit @ r.T, axis=1)
+    assert (nearest == np.arange(12)).mean() >= 0.75

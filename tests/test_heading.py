@@ -244,3 +244,22 @@ def _check_big_shift(photo: np.ndarray, shift: int) -> None:
     thesis = RepeatConfig(heading_similarity="cosine", fusion="weighted_mean")
     old = Repeater(route, repeat=thesis).step(current)
     assert abs(old.heading_px - shift) > 20.0
+
+
+def test_blend_searches_moves_and_mixes_two_curves() -> None:
+    """Each curve is moved by its own shift, then mixed: peaks 10 px and 20 px to the right,
+    moved back by 10 and 20, agree at 0 whatever the mix; unmoved, the mix picks between."""
+    from gisthoming.heading import _best, blend_searches
+
+    offsets = np.arange(-50, 51, dtype=np.int64)
+
+    def peaked(at: float) -> HeadingSearch:
+        return _best(np.exp(-0.5 * ((offsets - at) / 4.0) ** 2).astype(np.float32), offsets)
+
+    a, b = peaked(10), peaked(20)
+    for u in (0.0, 0.3, 1.0):
+        assert blend_searches(a, b, -10, -20, u).offset == pytest.approx(0.0, abs=0.05)
+    assert blend_searches(a, b, 0, 0, 0.0).offset == pytest.approx(10.0, abs=0.05)
+    assert blend_searches(a, b, 0, 0, 1.0).offset == pytest.approx(20.0, abs=0.05)
+    moved = blend_searches(a, b, 5, 5, 0.0)
+    assert moved.offset == pytest.approx(15.0, abs=0.05) and moved.offsets[0] == -45

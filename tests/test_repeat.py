@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -16,7 +17,7 @@ from gisthoming.config import ControlConfig, RepeatConfig
 from gisthoming.control import heading_angle, steer
 from gisthoming.heading import HeadingSearch, weighted_mean_offset
 from gisthoming.repeat import Repeater, RepeatResult
-from gisthoming.route import Route
+from gisthoming.route import Route, TaughtMotion
 from gisthoming.synthetic import SyntheticRun
 from gisthoming.teach import Teacher, teach
 
@@ -161,6 +162,38 @@ def test_steer() -> None:
     stop = steer(0.3, cfg, stop=True)
     assert stop.linear == 0.0 and stop.angular == 0.0
     assert heading_angle(320.0, 320, ControlConfig(hfov_deg=60.0)) == pytest.approx(math.pi / 3)
+
+
+def test_final_approach_slows_down_and_keeps_the_taught_curvature() -> None:
+    """Within control.approach_m of the end the speed falls linearly to a quarter; the
+    feed-forward turn is curvature times the speed actually sent."""
+    from gisthoming.control import APPROACH_SPEED, approach_factor
+
+    cfg = ControlConfig(gain=0.0, forward_speed=0.4, approach_m=0.3)
+    assert approach_factor(None, 0.3) == approach_factor(1.0, 0.3) == 1.0
+    assert approach_factor(0.0, 0.3) == APPROACH_SPEED == 0.25
+    assert approach_factor(0.15, 0.3) == pytest.approx(0.625)
+    assert approach_factor(0.0, 0.0) == 1.0  # no final approach (the thesis)
+    far, near = steer(0.0, cfg, curvature=0.5), steer(0.0, cfg, curvature=0.5, remaining_m=0.0)
+    assert (far.linear, far.angular) == pytest.approx((0.4, 0.2))
+    assert (near.linear, near.angular) == pytest.approx((0.1, 0.05))
+
+
+def test_frame_curvature_is_the_taught_turn_over_the_speed(route: Route) -> None:
+    """Per taught frame, turn rate over speed, averaged over the usable frames nearby; 0 where
+    the route recorded no motion."""
+    from gisthoming.route import frame_curvature
+
+    n = route.n_frames
+    motion = TaughtMotion(np.arange(n) * 0.1, np.full(n, 0.5), np.full(n, 0.25))
+    moving = dataclasses.replace(route, motion=motion)
+    np.testing.assert_allclose(frame_curvature(moving), 0.5)
+    assert not frame_curvature(route).any()
+    rate = np.where(np.arange(n) < n // 2, 0.0, 0.5)
+    ramp = frame_curvature(dataclasses.replace(route, motion=TaughtMotion(
+        motion.timestamps, motion.forward_speed, rate)), smooth=1)
+    assert ramp[0] == 0.0 and ramp[-1] == pytest.approx(1.0)
+    assert 0.0 < ramp[n // 2] < 1.0  # averaged across the change
 
 
 def test_black_frame_mid_run(

@@ -282,7 +282,7 @@ class Teacher:
         moving right means the camera turned left. The shift over the time between the stamps
         becomes the previous frame's turn rate (rad/s, left > 0), so that a route taught without
         odometry still knows how it turned (the rotation prior, see
-        :func:`gisthoming.repeat.segment_yaw`). Parallax of near objects counts as rotation.
+        :func:`gisthoming.route.taught_yaw`). Parallax of near objects counts as rotation.
         """
         previous, self._visual = self._visual, None
         if timestamp is None or not np.isfinite(timestamp):

@@ -793,9 +793,9 @@ def _arrays(
     Every declared shape is checked against the segments, frames and configuration, and their
     total against the file's size, before any member is decompressed.
     """
-    form = _Form(**{"heading": header["layout"]["heading"],
-                    "union_columns": header["layout"]["union_columns"],
-                    "coefficients": header["layout"]["frame_coefficients"]})
+    layout_info = header["layout"]
+    form = _Form(layout_info["heading"], layout_info["union_columns"],
+                 layout_info["frame_coefficients"])
     layout = _layout(header["storage"], len(header["paths"]), form)
     entries: dict[str, Any] = header["arrays"]
     if set(entries) != set(layout):

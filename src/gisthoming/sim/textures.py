@@ -762,10 +762,7 @@ def brick_facade(rng: np.random.Generator, style: FacadeStyle, *, bay_w_m: float
     -------
     ndarray, shape (rows, cols, 3), uint8, rows / cols = storey_m / bay_w_m, max side ``size``
     """
-    if storey_m >= bay_w_m:
-        rows, cols = size, round(size * bay_w_m / storey_m)
-    else:
-        rows, cols = round(size * storey_m / bay_w_m), size
+    rows, cols = _fit(size, storey_m, bay_w_m)
     px = rows / storey_m
     img = _brickwork(rng, (rows, cols), px, style.brick_dark, style.brick_light, style.course_m)
     ww, wh = round(style.window_w * px), round(style.window_h * px)
@@ -786,6 +783,12 @@ def brick_facade(rng: np.random.Generator, style: FacadeStyle, *, bay_w_m: float
     _rect(img, x0 - 10, y1, x0 + ww + 10, y1 + round(0.08 * px), (200, 196, 186))
     return img
 
+
+def _fit(size: int, height_m: float, width_m: float) -> tuple[int, int]:
+    """(rows, cols) of a picture of ``height_m`` x ``width_m`` whose longer side is ``size``."""
+    if height_m >= width_m:
+        return size, round(size * width_m / height_m)
+    return round(size * height_m / width_m), size
 
 
 def _brickwork(rng: np.random.Generator, shape: tuple[int, int], px: float, dark: RGB,
@@ -816,16 +819,14 @@ def brick_wall(rng: np.random.Generator, *, dark: RGB, light: RGB, width_m: floa
     -------
     ndarray, shape (rows, cols, 3), uint8, rows / cols = height_m / width_m, max side ``size``
     """
-    if height_m >= width_m:
-        rows, cols = size, round(size * width_m / height_m)
-    else:
-        rows, cols = round(size * height_m / width_m), size
+    rows, cols = _fit(size, height_m, width_m)
     px = rows / height_m
     img = _brickwork(rng, (rows, cols), px, dark, light, course_m)
     band = max(2, round(0.06 * rows))
     _rect(img, 0, 0, cols, band, coping)
     _rect(img, 0, band, cols, band + max(1, band // 4), darker(coping, 0.6))
     return img
+
 
 @dataclass(frozen=True)
 class SkyStyle:

@@ -511,10 +511,12 @@ def test_teach_and_repeat_from_mjpg_video(
     info = info_json(out)
     assert info["n_frames"] == N_FRAMES and info["input_size"] == [320, 240]
     assert info["motion_known"] is True  # the container gives timestamps
-    # ... but no speeds: the turn rates, if any, come from the views (teach.visual_rotation)
-    assert info["motion"] in ("turn rates estimated from the views (no speeds)",
-                              "timestamps only (no speeds or turn rates)")
-    assert f"motion          {info['motion']}" in ok(run_cli("info", out)).stdout
+    # ... but no speeds or turn rates: how it turned, the views measured
+    assert info["motion"] == "timestamps only (no speeds or turn rates)"
+    assert info["rotation"] == "measured by the views"
+    text = ok(run_cli("info", out)).stdout
+    assert f"motion          {info['motion']}" in text
+    assert "rotation        measured by the views" in text
 
     # repeating the folder-taught route on the video: timestamps in the log, and it finishes
     log = tmp_path / "video.jsonl"
@@ -680,20 +682,20 @@ def bad_routes(route: Path, folders: tuple[Path, Path],
     (root / "truncated.route").write_bytes(data[: len(data) // 2])
     (root / "image.route").write_bytes((folders[0] / "frame_0.png").read_bytes())
     rebuild_route(route, root / "current.route")
-    rebuild_route(route, root / "v4.route", format_version=4)
+    rebuild_route(route, root / "v5.route", format_version=5)
     return {
         "missing": root / "missing.route",
         "truncated": root / "truncated.route",
         "image": root / "image.route",
         "current": root / "current.route",
-        "v4": root / "v4.route",
+        "v5": root / "v5.route",
     }
 
 
 def test_rebuilt_route_with_the_current_format_version_still_loads(
     bad_routes: dict[str, Path],
 ) -> None:
-    """Control for the version-4 case: the rebuild itself keeps the file valid."""
+    """Control for the version-5 case: the rebuild itself keeps the file valid."""
     assert info_json(bad_routes["current"])["paths"] == 3
 
 
@@ -704,7 +706,7 @@ def test_rebuilt_route_with_the_current_format_version_still_loads(
         ("missing", "no such route file"),
         ("truncated", "truncated or corrupt"),
         ("image", "not a gisthoming route file"),
-        ("v4", "upgrade gisthoming"),
+        ("v5", "upgrade gisthoming"),
     ],
 )
 def test_bad_route_files(
@@ -718,8 +720,8 @@ def test_bad_route_files(
     run = run_cli if case == "truncated" else functools.partial(run_main, capsys)
     line = assert_user_error(run(*args), mentions=mentions)
     assert str(path) in line
-    if case == "v4":
-        assert "format version 4" in line
+    if case == "v5":
+        assert "format version 5" in line
     assert listing(tmp_path) == []  # no log written
 
 
@@ -982,13 +984,12 @@ def test_motion_summary_says_what_the_route_knows() -> None:
 
     nan, one = np.full(4, np.nan), np.ones(4)
 
-    def summary(t: np.ndarray, v: np.ndarray, w: np.ndarray, visual: bool = True) -> str:
-        return cli.motion_summary(TaughtMotion(t, v, w), visual_rotation=visual)
+    def summary(t: np.ndarray, v: np.ndarray, w: np.ndarray) -> str:
+        return cli.motion_summary(TaughtMotion(t, v, w))
 
     assert summary(nan, nan, nan) == "not recorded"
     assert summary(one, nan, nan) == "timestamps only (no speeds or turn rates)"
-    assert summary(one, nan, one) == "turn rates estimated from the views (no speeds)"
-    assert summary(one, nan, one, visual=False) == "turn rates recorded (no speeds)"
+    assert summary(one, nan, one) == "turn rates recorded (no speeds)"
     assert summary(one, one, nan) == "speeds recorded (no turn rates)"
     assert summary(one, one, one) == "speeds and turn rates recorded"
 
@@ -1112,7 +1113,7 @@ def test_info_prints_metadata_as_printable_text(route: Path, tmp_path: Path,
     text = ok(run_main(capsys, "info", evil)).stdout
     assert "\x1b" not in text and "\u202e" not in text and "\x07" not in text
     assert r"taught from     folder \x1b[2J\x1b]0;owned\x07 \u202eexe.gpj\nsecond line (" in text
-    assert len(text.splitlines()) == 11
+    assert len(text.splitlines()) == 12
     data = info_json(evil, capsys)  # JSON keeps the value as it is
     assert data["metadata"]["source"] == source
 

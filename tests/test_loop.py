@@ -135,7 +135,9 @@ def test_jsonl_records_the_action_and_what_was_sent(
     out = io.StringIO()
     loop = RobotLoop(Repeater(route), SafetyConfig(min_confidence=1.0),
                      observers=[JsonLinesLog(out)])
-    loop.step(synthetic_runs[1].frames[0], stamp=1.5, name="a.png")
+    # A view that is not the route's (mirrored): less than full confidence.
+    loop.step(np.ascontiguousarray(synthetic_runs[1].frames[0][:, ::-1]), stamp=1.5,
+              name="a.png")
     loop.step(synthetic_runs[1].frames[1], name="b.png")
     first, second = (json.loads(line) for line in out.getvalue().splitlines())
     assert first["action"] == "lost" and first["name"] == "a.png"
@@ -194,7 +196,10 @@ def test_tiny_frames_are_unusable_and_leave_the_repeater_as_it_was(
     moving_route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
 ) -> None:
     """The 2x2-8x8 noise frames that once drove at confidence 0.33-0.60: zero, with a reason;
-    nothing in the Repeater moves, and the next real frame goes on from where it was."""
+    the Repeater stays where it was, but for the distance the robot drove until the first of
+    them (its belief moves by that, as for any frame), and the next real frame goes on."""
+    import copy
+
     out = io.StringIO()
     loop = RobotLoop(Repeater(moving_route), SafetyConfig(min_confidence=0.2),
                      observers=[JsonLinesLog(out)])
@@ -202,6 +207,12 @@ def test_tiny_frames_are_unusable_and_leave_the_repeater_as_it_was(
     for k in range(5):
         assert loop.step(frames[k], stamp=0.1 * k).action is Action.DRIVE
     before = _state(loop)
+    belief = loop.repeater.belief
+    assert belief is not None
+    moved = copy.deepcopy(belief)
+    moved.predict(loop.repeater._last_speed * 0.1)  # sent at 0.4 s, until the first at 0.5 s
+    for _ in range(13):
+        moved.predict(0.0)  # the others, at the same time: only the belief's own diffusion
     rng = np.random.default_rng(4)
     for n in range(2, 9):
         for shape in ((n, n), (n, n, 3)):
@@ -212,7 +223,9 @@ def test_tiny_frames_are_unusable_and_leave_the_repeater_as_it_was(
             assert step.result is not None and step.result.confidence == 0.0
             assert step.result.frame == 5 and not step.result.blank
     after = _state(loop)
-    assert after[:3] == before[:3] and np.array_equal(after[4], before[4])  # type: ignore[arg-type]
+    assert after[:3] == before[:3] and after[3] == 0.0  # stopped by the loop
+    assert not np.array_equal(after[4], before[4])  # type: ignore[arg-type]
+    np.testing.assert_allclose(after[4], moved.belief, atol=1e-12)  # type: ignore[arg-type]
     assert loop.summary.frames == 5 and loop.summary.actions["unusable"] == 14
     assert loop.step(frames[5], stamp=0.5).action is Action.DRIVE
     assert loop.repeater.frame == 6

@@ -179,6 +179,81 @@ def test_final_approach_slows_down_and_keeps_the_taught_curvature() -> None:
     assert (near.linear, near.angular) == pytest.approx((0.1, 0.05))
 
 
+def test_integral_term_sums_a_standing_heading_error_within_its_limit() -> None:
+    from gisthoming.control import MAX_INTEGRAL_RAD, integrate
+
+    cfg = ControlConfig(gain=1.0, integral_s=10.0)
+    assert integrate(0.0, 0.05, 1.0, cfg) == pytest.approx(0.005)
+    assert integrate(0.0, 0.05, 0.0, cfg) == 0.0
+    assert integrate(0.02, 0.05, 1.0, ControlConfig(integral_s=0.0)) == 0.02  # the thesis
+    assert integrate(0.0, 5.0, 100.0, cfg) == MAX_INTEGRAL_RAD
+    assert integrate(0.0, -5.0, 100.0, cfg) == -MAX_INTEGRAL_RAD
+    assert integrate(0.01, math.nan, 1.0, cfg) == 0.01
+    assert steer(0.05, cfg, integral_rad=0.02).angular == pytest.approx(-0.07)
+
+
+def test_repeater_sums_the_heading_error_while_driving_only(
+    route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """The same view over and over (a standing heading error), 0.1 s apart: with the integral
+    term the turn differs from the thesis's P controller's by gain times the heading errors
+    summed over integral_s while the robot is sent forward; stopped, or after a reset, not."""
+    frame = synthetic_runs[1].frames[5]
+
+    def run(rep: Repeater, n: int, *, driving: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        turn, heading = [], []
+        for _ in range(n):
+            r = rep.step(frame, stamp=0.1 * rep.frame)
+            if not driving:
+                rep.sent(0.0)
+            turn.append(r.command.angular)
+            heading.append(r.heading_rad)
+        return np.array(turn), np.array(heading)
+
+    cfg = ControlConfig()
+    assert cfg.integral_s == 10.0 and cfg.gain == 1.0
+    plain, heading = run(Repeater(route, control=ControlConfig(integral_s=0.0)), 6)
+    assert np.abs(heading).min() > 0.01
+    pi_rep = Repeater(route)
+    pi, _ = run(pi_rep, 6)
+    # Frame 0 starts at rest; from frame 1 on each frame adds heading * 0.1 s / 10 s.
+    summed = np.concatenate([[0.0], np.cumsum(heading[1:] * 0.1 / 10.0)])
+    np.testing.assert_allclose(pi - plain, -summed, atol=1e-9)
+    still, _ = run(Repeater(route), 6, driving=False)
+    stopped_plain, _ = run(Repeater(route, control=ControlConfig(integral_s=0.0)), 6,
+                           driving=False)
+    np.testing.assert_allclose(still, stopped_plain, atol=1e-12)
+    pi_rep.reset()
+    again, _ = run(pi_rep, 6)
+    np.testing.assert_allclose(again, pi, atol=1e-12)
+
+
+def test_confidence_is_relative_to_the_taught_frame_where_the_belief_is(
+    route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """With a progress belief each path's confidence is its keyframe search's weight over
+    that search's weight on the taught frame at the belief's place (the keyframe's own without
+    per-frame contrast, the thesis): taught twice as decisive there, half the confidence."""
+    def with_contrast(factor: float | None) -> Route:
+        paths = []
+        for p in route.paths:
+            seg = np.searchsorted(p.start_frames, np.arange(route.n_frames), side="right") - 1
+            fc = None if factor is None else (p.contrast[seg] * factor).astype(np.float32)
+            paths.append(dataclasses.replace(p, frame_contrast=fc))
+        return dataclasses.replace(route, paths=tuple(paths))
+
+    frames = synthetic_runs[1].frames[:8]
+    runs = [_run(with_contrast(f), frames) for f in (None, 2.0)]
+    checked = 0
+    for plain, doubled in zip(*runs, strict=True):
+        assert plain.place == doubled.place
+        for a, b in zip(plain.paths, doubled.paths, strict=True):
+            if a.confidence < 1.0:
+                assert b.confidence == pytest.approx(a.confidence / 2)
+                checked += 1
+    assert checked > 5
+
+
 def test_frame_curvature_is_the_taught_turn_over_the_speed(route: Route) -> None:
     """Per taught frame, turn rate over speed, averaged over the usable frames nearby; 0 where
     the route recorded no motion."""
@@ -313,7 +388,9 @@ def test_route_without_heading_templates(synthetic_runs: tuple[SyntheticRun, Syn
     b = _run(full, repeat)
     from gisthoming.evaluation.heading import without_heading_templates
 
-    c = _run(without_heading_templates(full), repeat)
+    # The views' rotation was measured at teach time with the templates' finer columns.
+    c = _run(dataclasses.replace(without_heading_templates(full),
+                                 view_yaw_px=plain.view_yaw_px), repeat)
     differ = 0
     for ra, rb, rc in zip(a, b, c, strict=True):
         assert [p.segment for p in ra.paths] == [p.segment for p in rb.paths]
@@ -527,7 +604,10 @@ def test_taught_curvature_and_yaw_per_segment(
 def test_feedforward_adds_the_taught_turn_and_the_thesis_controller_does_not(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:
-    route = _route_with_motion(synthetic_runs[0].frames, rate=0.15)
+    # Recorded turn rates that the views do not show: without the views' own measure of the
+    # rotation the feed-forward is the recorded turn.
+    route = dataclasses.replace(_route_with_motion(synthetic_runs[0].frames, rate=0.15),
+                                view_yaw_px=None)
     frame = synthetic_runs[0].frames[3]
     with_ff = Repeater(route).step(frame)
     thesis = Repeater(route, control=ControlConfig(feedforward=False)).step(frame)

@@ -218,7 +218,7 @@ def test_file_is_readable_without_gisthoming(saved: tuple[Route, Path]) -> None:
         assert zf.namelist()[0] == "gisthoming-route.json"
         assert all(i.compress_type == zipfile.ZIP_DEFLATED for i in zf.infolist())
         header = json.loads(zf.read("gisthoming-route.json"))
-        assert header["format"] == "gisthoming-route" and header["format_version"] == 3
+        assert header["format"] == "gisthoming-route" and header["format_version"] == 4
         assert header["header_sha256"] == canonical_sha(header)
         assert header["created"].endswith("Z")
         assert [p["n_segments"] for p in header["paths"]] == list(SEGMENTS)
@@ -419,12 +419,56 @@ def test_reads_format_version_2(tmp_path: Path) -> None:
     assert (t.shared_segments, t.segment_m, t.segment_frames) == (False, (0.0, 0.0), (0, 0))
 
 
+def test_reads_format_version_3(tmp_path: Path, synthetic_runs: Any) -> None:
+    """A version-3 file (no view yaw, no per-frame contrast) loads as a route without them; a
+    version-4 file that says it has none but holds the array, or the other way round, is
+    corrupt."""
+    from gisthoming.teach import teach
+
+    route = teach(synthetic_runs[0].frames[:20], Config())
+    assert route.view_yaw_px is not None
+    src = tmp_path / "new.route"
+    rf.save_route(route, src)
+    loaded = rf.load_route(src)
+    assert loaded.view_yaw_px is not None
+    np.testing.assert_array_equal(loaded.view_yaw_px, route.view_yaw_px)
+    for a, b in zip(route.paths, loaded.paths, strict=True):
+        assert a.frame_contrast is not None and b.frame_contrast is not None
+        np.testing.assert_allclose(b.frame_contrast, a.frame_contrast, rtol=1e-3)
+    plain = tmp_path / "plain.route"
+    bare = dataclasses.replace(route, view_yaw_px=None, paths=tuple(
+        dataclasses.replace(p, frame_contrast=None) for p in route.paths))
+    rf.save_route(bare, plain)
+    names = rf.read_header(plain)["arrays"]
+    assert "heading/view_yaw_px" not in names
+    assert not any(n.endswith("frame_contrast") for n in names)
+
+    def to_v3(h: dict[str, Any]) -> None:
+        h["format_version"] = 3
+        del h["layout"]["view_yaw"]
+        del h["layout"]["frame_contrast"]
+
+    old = tmp_path / "v3.route"
+    edit_header(plain, old, to_v3)
+    v3 = rf.load_route(old)
+    assert v3.view_yaw_px is None and all(p.frame_contrast is None for p in v3.paths)
+    bad = tmp_path / "bad.route"
+    edit_header(src, bad, to_v3)
+    assert_load_fails(bad, "array list does not match")
+    edit_header(plain, bad, lambda h: h["layout"].update(view_yaw=True))
+    assert_load_fails(bad, "array list does not match")
+    edit_header(plain, bad, lambda h: h["layout"].update(frame_contrast=True))
+    assert_load_fails(bad, "array list does not match")
+    edit_header(plain, bad, lambda h: h["layout"].update(view_yaw=1))
+    assert_load_fails(bad, "invalid 'layout'")
+
+
 def test_newer_format_version(saved: tuple[Route, Path]) -> None:
     _, path = saved
-    bad = path.with_name("v4.route")
-    edit_header(path, bad, lambda h: h.update(format_version=4))
+    bad = path.with_name("v5.route")
+    edit_header(path, bad, lambda h: h.update(format_version=5))
     err = assert_load_fails(bad, "newer")
-    assert "format version 4; this one reads 3" in str(err) and "upgrade" in str(err)
+    assert "format version 5; this one reads 4" in str(err) and "upgrade" in str(err)
     with pytest.raises(RouteFileError, match="newer"):
         rf.read_header(bad)
 
@@ -965,7 +1009,8 @@ def test_shared_segments_store_one_heading_template_per_segment(
     n_bytes = rf.save_route(route, path)
     header = rf.read_header(path)
     assert header["layout"] == {"heading": "union", "union_columns": 30,
-                                "frame_coefficients": True}
+                                "frame_coefficients": True, "view_yaw": True,
+                                "frame_contrast": True}
     assert "heading/union" in header["arrays"]
     assert not any(name.endswith("heading_keyframes") for name in header["arrays"])
     loaded = rf.load_route(path)

@@ -71,10 +71,16 @@ def test_a_route_taught_by_the_camera_alone_repeats_with_its_pace(
     route = taught.route
     assert np.isnan(route.motion.forward_speed).all()
     assert np.isfinite(route.motion.timestamps).all()
-    # How it turned, estimated from the views (teach.visual_rotation): the follower's small
-    # steering corrections, a few degrees per second.
-    rate = route.motion.turn_rate
-    assert np.isfinite(rate).mean() > 0.9 and np.nanmax(np.abs(rate)) < 0.5
+    # How it turned, the views measured: the follower's small steering corrections, a few
+    # degrees per second.
+    from gisthoming.localize import px_per_radian
+    from gisthoming.route import view_turn_rate
+
+    assert np.isnan(route.motion.turn_rate).all()
+    rate = view_turn_rate(route, px_per_radian(route.config.image.width,
+                                               route.config.control.hfov_deg))
+    assert rate is not None
+    assert np.isfinite(rate).all() and np.abs(rate).max() < 0.5 and np.abs(rate).max() > 0.005
     trial = repeat_trial(sim, taught, tc, index=0, seed=0)
     assert trial.score.success, trial.score.reason
     assert trial.score.goal_error_m < 0.5

@@ -272,63 +272,90 @@ def test_teach_step_flags(synthetic_scenes: list[np.ndarray]) -> None:
     assert route.motion.known
 
 
-# --- visual turn rate (teach.visual_rotation) -------------------------------------------------
+# --- the views' rotation (Route.view_yaw_px) ------------------------------------------------
 
 
-def test_visual_turn_rate_follows_the_camera_yaw(
+def test_view_yaw_follows_the_camera_yaw(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:
-    """Frames with stamps but no turn rates: each frame's turn rate is estimated from how far
-    its view moved in the next frame, and follows the camera's true yaw rate (the synthetic
-    repeat run sways +-8 degrees)."""
+    """Each frame's rotation from the first, measured against its segment's keyframe, follows
+    the camera's true yaw (the synthetic repeat run sways +-8 degrees), with or without stamps
+    and turn rates."""
+    from gisthoming.localize import px_per_radian
+
     _, run = synthetic_runs
-    dt = 0.1
-    teacher = Teacher()
-    for k, frame in enumerate(run.frames):
-        teacher.add(frame, timestamp=k * dt)
-    rate = teacher.finish().motion.turn_rate
-    true = np.diff(run.yaw) / dt  # frame k's rate acts until frame k + 1
-    est = rate[:-1]
-    ok = np.isfinite(est)
-    assert ok.mean() > 0.9 and np.isnan(rate[-1])
-    assert np.corrcoef(est[ok], true[ok])[0, 1] > 0.9
-    big = ok & (np.abs(true) > 0.2)
-    assert (np.sign(est[big]) == np.sign(true[big])).all()
+    config = Config()
+    teacher = Teacher(config)
+    for frame in run.frames:
+        teacher.add(frame)
+    route = teacher.finish()
+    assert route.view_yaw_px is not None and route.view_yaw_px.shape == (route.n_frames,)
+    assert route.view_yaw_px[0] == 0.0
+    px = px_per_radian(config.image.width, config.control.hfov_deg)
+    seen = route.view_yaw_px / px
+    true = np.asarray(run.yaw) - run.yaw[0]
+    assert np.corrcoef(seen, true)[0, 1] > 0.95
+    # The corridor's walls are close: their parallax as the camera moves on counts towards
+    # the measure, so it is near the yaw in scale, not equal to it.
+    scale = float(seen @ true / (true @ true))
+    assert 0.7 < scale < 1.3
 
 
-@pytest.mark.parametrize("how", ["given", "no stamps", "thesis"])
-def test_visual_turn_rate_only_where_nothing_better_is_known(
-    how: str, synthetic_runs: tuple[SyntheticRun, SyntheticRun],
-) -> None:
-    _, run = synthetic_runs
-    teacher = Teacher(Config().thesis() if how == "thesis" else None)
-    for k, frame in enumerate(run.frames[:20]):
-        if how == "given":
-            teacher.add(frame, timestamp=0.1 * k, forward_speed=0.3, turn_rate=0.05)
-        else:
-            teacher.add(frame, timestamp=None if how == "no stamps" else 0.1 * k)
-    rate = teacher.finish().motion.turn_rate
-    if how == "given":
-        np.testing.assert_allclose(rate, 0.05)
-    else:
-        assert np.isnan(rate).all()
-
-
-def test_visual_turn_rates_give_the_repeat_its_turns(
+def test_frame_contrast_is_the_keyframe_search_on_each_frame(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:
-    """With visual turn rates and no speeds, the curvature feed-forward assumes the route is
-    repeated at the speed it was taught; without an assumed speed there is none."""
+    """Each taught frame keeps how decisive its segment keyframe's search was on it: the
+    keyframe's own contrast at the segment's first frame, mostly less further on."""
+    route = teach(synthetic_runs[0].frames, Config())
+    for path in route.paths:
+        fc = path.frame_contrast
+        assert fc is not None and fc.shape == (route.n_frames,)
+        np.testing.assert_allclose(fc[path.start_frames], path.contrast, rtol=1e-6)
+        later = np.setdiff1d(np.arange(route.n_frames), path.start_frames)
+        assert (fc > 0).all() and np.median(fc[later]) < np.median(path.contrast)
+
+
+def test_no_view_yaw_where_the_paths_segment_on_their_own() -> None:
+    """The thesis's segmentation (each path on its own) gives no common keyframe to measure
+    the rotation against: the route falls back to its recorded turn rates."""
+    from gisthoming.route import rotation_px
+
+    rng = np.random.default_rng(0)
+    teacher = Teacher(Config().thesis())
+    for k in range(6):
+        teacher.add(rng.random((60, 80)), timestamp=0.1 * k, forward_speed=0.3, turn_rate=0.1)
+    route = teacher.finish()
+    assert route.view_yaw_px is None
+    np.testing.assert_allclose(rotation_px(route, 10.0), 10.0 * 0.1 * 0.1 * np.arange(6))
+
+
+def test_view_turn_rates_give_the_repeat_its_turns(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """A camera-only route (stamps, no speeds or turn rates) turns by what its views saw: the
+    curvature feed-forward assumes the route is repeated at the speed it was taught."""
+    from gisthoming.localize import px_per_radian
     from gisthoming.repeat import Repeater
-    from gisthoming.route import segment_curvature
+    from gisthoming.route import frame_curvature, view_turn_rate
 
     _, run = synthetic_runs
     teacher = Teacher()
     for k, frame in enumerate(run.frames):
         teacher.add(frame, timestamp=0.1 * k)
     route = teacher.finish()
-    assert not segment_curvature(route, 1).any()
-    curvature = segment_curvature(route, 1, assumed_speed=0.3)
+    assert np.isnan(route.motion.turn_rate).all()
+    px = px_per_radian(route.config.image.width, route.config.control.hfov_deg)
+    rate = view_turn_rate(route, px)
+    assert rate is not None
+    true = np.gradient(np.asarray(run.yaw), 0.1)
+    assert np.corrcoef(rate, true)[0, 1] > 0.8
+    assert not frame_curvature(route, px_per_rad=px).any()  # no speed: no curvature
+    curvature = frame_curvature(route, assumed_speed=0.3, px_per_rad=px)
     assert np.abs(curvature).max() > 0.1
-    rep = Repeater(route)
-    np.testing.assert_allclose(rep._curvature[1], curvature)
+    np.testing.assert_allclose(Repeater(route)._frame_curvature, curvature)
+    no_stamps = Teacher()
+    for frame in run.frames[:10]:
+        no_stamps.add(frame)
+    bare = no_stamps.finish()
+    turn = view_turn_rate(bare, px)
+    assert turn is not None and np.isnan(turn).all()

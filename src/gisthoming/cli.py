@@ -279,6 +279,8 @@ def _segmentation(t: TeachConfig) -> str:
 
 def cmd_info(args: argparse.Namespace) -> int:
     """Describe a route file."""
+    import numpy as np
+
     from gisthoming.routefile import load_route, route_size_report
 
     route = load_route(args.route)
@@ -300,7 +302,10 @@ def cmd_info(args: argparse.Namespace) -> int:
             route.n_frames / (sum(route.segments) / len(route.segments)), 2
         ),
         "motion_known": route.motion.known,
-        "motion": motion_summary(route.motion, visual_rotation=cfg.teach.visual_rotation),
+        "motion": motion_summary(route.motion),
+        "rotation": ("measured by the views" if route.view_yaw_px is not None
+                     else "from the recorded turn rates"
+                     if np.isfinite(route.motion.turn_rate).any() else "not known"),
         "config": cfg.to_dict(),
         "metadata": route.metadata,
     }
@@ -341,7 +346,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         )
         + "\n"
         f"  segmentation    {_segmentation(t)}, k = {t.n_components} components\n"
-        f"  motion          {info['motion']}"
+        f"  motion          {info['motion']}\n"
+        f"  rotation        {info['rotation']}"
     )
     return 0
 
@@ -364,16 +370,13 @@ def _per_metre(route: Route, n_bytes: int) -> dict[str, float | None]:
             "bytes_per_m": n_bytes / length}
 
 
-def motion_summary(motion: TaughtMotion, *, visual_rotation: bool = False) -> str:
+def motion_summary(motion: TaughtMotion) -> str:
     """What a route knows of its taught motion, in words (the ``motion`` line of ``info``).
 
     Parameters
     ----------
     motion : TaughtMotion
         The route's per-frame timestamps, speeds and turn rates (NaN where unknown).
-    visual_rotation : bool
-        Whether the route was taught with ``teach.visual_rotation``: turn rates without speeds
-        were then estimated from the views rather than recorded.
     """
     import numpy as np
 
@@ -385,8 +388,7 @@ def motion_summary(motion: TaughtMotion, *, visual_rotation: bool = False) -> st
     if speeds:
         return "speeds recorded (no turn rates)"
     if turns:
-        return ("turn rates estimated from the views (no speeds)" if visual_rotation
-                else "turn rates recorded (no speeds)")
+        return "turn rates recorded (no speeds)"
     if stamps:
         return "timestamps only (no speeds or turn rates)"
     return "not recorded"

@@ -161,8 +161,8 @@ class TeachConfig:
     """Route building (thesis 3.1, Algorithm 1, Fig. 4.4).
 
     A new segment starts when the angle between the current descriptor and the segment's
-    keyframe exceeds ``threshold_rad``. Heading templates (``heading_columns``) and visual turn
-    rates (``visual_rotation``) are gisthoming's improvements, off in :meth:`Config.thesis`;
+    keyframe exceeds ``threshold_rad``. Heading templates (``heading_columns``) and the shared,
+    bounded segments are gisthoming's improvements, off in :meth:`Config.thesis`;
     ``docs/method.md`` says why and what they were measured to change.
     """
 
@@ -188,9 +188,6 @@ class TeachConfig:
     heading_columns: int = option(
         20, "columns of each segment's heading template, a finer gist of the keyframe's window "
             "for the heading search (0: none, the thesis)")
-    visual_rotation: bool = option(
-        True, "routes taught without turn rates but with stamps: estimate each frame's turn "
-              "rate from how far the view moved sideways")
 
     def heading_size(self, gist: GistConfig) -> int:
         """Length of one heading template (0 when ``heading_columns`` is 0)."""
@@ -333,6 +330,12 @@ class RepeatConfig:
 class ControlConfig:
     """Proportional steering (thesis eq. 3.2): ``omega = -gain * heading_rad``, clipped.
 
+    With ``integral_s`` the heading error is also summed while the robot drives, ``b`` (rad, at
+    most :data:`gisthoming.control.MAX_INTEGRAL_RAD`), and ``omega = -gain * (heading_rad +
+    b)``: a proportional-integral controller, so that a turn the base keeps making on its own
+    (one wheel slipping more than the other) does not leave a standing heading error, which
+    outdoors, where the views say little about a sideways offset, becomes one.
+
     ``hfov_deg`` only expresses the pixel heading offset as an angle (``heading_rad =
     heading_px / width * hfov``), so that ``gain`` has units of 1/s whatever the resolution; no
     calibration is needed, a wrong value only rescales the gain. With ``feedforward`` and a
@@ -352,6 +355,10 @@ class ControlConfig:
     approach_m: float = option(
         0.3, "final approach: over the route's last this many metres (by the progress belief) "
              "the speed falls linearly to a quarter (0: full speed to the end, the thesis)")
+    integral_s: float = option(
+        10.0, "integral time in s: a heading error that persists while driving (wheel slip, a "
+              "turn the base does not make as taught) is summed and steered away over about "
+              "this time (0: none, the thesis's P controller)")
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -368,6 +375,8 @@ class ControlConfig:
         _boolean("control.feedforward", self.feedforward)
         if not (math.isfinite(self.approach_m) and 0 <= self.approach_m <= 1000):
             raise ConfigError(f"control.approach_m must be in 0..1000 m, got {self.approach_m}")
+        if not (math.isfinite(self.integral_s) and 0 <= self.integral_s <= 1e4):
+            raise ConfigError(f"control.integral_s must be in 0..10000 s, got {self.integral_s}")
 
 
 @dataclass(frozen=True)
@@ -463,8 +472,9 @@ class Config:
         """Return a copy with every gisthoming improvement off: the thesis's method.
 
         Algorithm 2's localization (``repeat.localization="algorithm2"``, no progress belief),
-        the heading from the keyframes by cosine similarity fused by the weighted mean, no
-        heading templates or visual turn rates, and the pure P controller.
+        the heading from the keyframes by cosine similarity fused by the weighted mean, each
+        path segmented on its own at 0.1 rad (so no rotation measured by the views), no
+        heading templates, and the pure P controller.
         """
         return self.replace(**THESIS_SETTINGS)
 
@@ -488,13 +498,13 @@ THESIS_SETTINGS: dict[str, Any] = {
     "teach.segment_m": (0.0, 0.0),
     "teach.segment_frames": (0, 0),
     "teach.heading_columns": 0,
-    "teach.visual_rotation": False,
     "repeat.localization": "algorithm2",
     "repeat.progress_belief": False,
     "repeat.heading_similarity": "cosine",
     "repeat.fusion": "weighted_mean",
     "control.feedforward": False,
     "control.approach_m": 0.0,
+    "control.integral_s": 0.0,
 }
 """The settings :meth:`Config.thesis` changes (every improvement's switch)."""
 
@@ -511,6 +521,8 @@ REMOVED_OPTIONS: dict[str, str] = {
     "repeat.progress_estimate": "nothing (the belief answers from its most probable window)",
     "repeat.finish_rule": "nothing (every path must reach the end)",
     "repeat.max_shift_px": "nothing (the search covers the whole image)",
+    "teach.visual_rotation": "nothing (every route with shared segments keeps the rotation "
+                             "its views measured, whether it recorded turn rates or not)",
     "repeat.finish_segments": "repeat.finish_distance_m (without a progress belief a route "
                               "is finished within 2 segments of its end, the thesis's rule)",
 }
@@ -520,11 +532,15 @@ REMOVED_OPTIONS: dict[str, str] = {
 def upgrade_config_dict(data: dict[str, Any]) -> dict[str, Any]:
     """A configuration dictionary of an earlier version, in this version's options.
 
-    Route files store their whole configuration. Earlier versions had more ``repeat`` options
-    (:data:`REMOVED_OPTIONS`); they are repeat-time settings, so they are mapped where this
-    version has an equivalent and otherwise dropped. Teach-time sections are unchanged.
+    Route files store their whole configuration. Earlier versions had more options
+    (:data:`REMOVED_OPTIONS`): the repeat-time ones are mapped where this version has an
+    equivalent and otherwise dropped, as is ``teach.visual_rotation`` (what it taught, turn
+    rates, stays in the route's motion).
     """
     out = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    teach = out.get("teach")
+    if isinstance(teach, dict):
+        teach.pop("visual_rotation", None)
     rep = out.get("repeat")
     if not isinstance(rep, dict):
         return out

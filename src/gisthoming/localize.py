@@ -34,7 +34,7 @@ from gisthoming.eigensegment import frame_reconstructions, reconstruction_simila
 from gisthoming.gistmaps import GistMaps
 from gisthoming.heading import HeadingSearch, Window
 from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
-from gisthoming.route import PathModel, Route, taught_yaw
+from gisthoming.route import PathModel, Route, rotation_px
 
 FloatArray = NDArray[np.float32]
 IntArray = NDArray[np.int64]
@@ -136,7 +136,7 @@ class CandidateScorer:
         self.align_px = repeat.align_px
         # The taught heading at each frame and segment start, in working px (zeros without
         # motion).
-        self._frame_yaw_px = taught_yaw(route) * px_per_rad
+        self._frame_yaw_px = rotation_px(route, px_per_rad)
         self._yaw_px = [self._frame_yaw_px[p.start_frames] for p in route.paths]
 
     def window_lefts(self, keyframe_searches: Sequence[HeadingSearch], fused: float

@@ -367,7 +367,7 @@ class RobotLoop:
         rep = self.repeater
         check = self.check(image)
         if not check.usable:
-            held = rep.hold()
+            held = rep.hold(stamp)
             self.summary.last = held
             # Not shown either (observers draw usable views; this one may be 2x2 pixels).
             return self._emit(Action.UNUSABLE, held, None, stamp, name, truth_pose,

@@ -40,7 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.config import Config, ControlConfig, RepeatConfig
-from gisthoming.control import Command, heading_angle, steer
+from gisthoming.control import Command, heading_angle, integrate, steer
 from gisthoming.errors import FrameError
 from gisthoming.gist import GistExtractor
 from gisthoming.gistmaps import GistMaps
@@ -56,7 +56,7 @@ from gisthoming.localize import (
 )
 from gisthoming.preprocess import Crop, crop_for, working_image
 from gisthoming.progress import ProgressFilter
-from gisthoming.route import Route, frame_curvature, segment_curvature, taught_yaw
+from gisthoming.route import PathModel, Route, frame_curvature, rotation_px, segment_curvature
 
 FloatArray = NDArray[np.float32]
 
@@ -246,15 +246,24 @@ class Repeater:
         scorer = CandidateScorer(route, self.windows, rcfg,
                                  px_per_radian(cfg.image.width, ccfg.hfov_deg))
         self.localizer = make_localizer(route, scorer, rcfg)
-        # A route that knows its turns but not its speeds (visual turn rates) is assumed to be
-        # repeated at the speed it was taught, as the pace belief assumes.
+        # A route that knows its turns but not its speeds (a camera-only route: the turns its
+        # views measured) is assumed to be repeated at the speed it was taught, as the pace
+        # belief assumes.
         assumed = ccfg.forward_speed if np.isnan(route.motion.forward_speed).all() else None
-        self._curvature = [segment_curvature(route, p, assumed) for p in range(route.n_paths)]
+        px_per_rad = px_per_radian(cfg.image.width, ccfg.hfov_deg)
+        self._curvature = [segment_curvature(route, p, assumed, px_per_rad)
+                           for p in range(route.n_paths)]
         # With a progress belief the place is a taught frame: the feed-forward takes that
         # frame's taught curvature, and the heading allows for the rotation taught since the
-        # keyframe it was measured against.
-        self._frame_curvature = frame_curvature(route, assumed)
-        self._yaw_px = taught_yaw(route) * px_per_radian(cfg.image.width, ccfg.hfov_deg)
+        # keyframe it was measured against (both as the views measured them, where the route
+        # has that).
+        self._frame_curvature = frame_curvature(route, assumed, px_per_rad=px_per_rad)
+        self._yaw_px = rotation_px(route, px_per_rad)
+        # Seconds between frames where no stamps say (the taught frame period; 0: unknown).
+        stamps = np.asarray(route.motion.timestamps, dtype=np.float64)
+        steps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
+        self._frame_period = (float(np.median(steps)) if steps.size and np.isfinite(steps).all()
+                              and np.median(steps) > 0 else 0.0)
         self._blank_maps: GistMaps | None = None
         self.reset(start_segment)
 
@@ -269,6 +278,8 @@ class Repeater:
         self.finished = False
         self.frame = 0
         self._last_speed = 0.0
+        self._integral = 0.0  # the steering's integral term (rad)
+        self._last_stamp: float | None = None
         self.localizer.reset(self.segments, anywhere)
 
     def sent(self, linear: float) -> None:
@@ -289,6 +300,7 @@ class Repeater:
             raise ValueError("take_state needs a Repeater of the same route")
         self.segments, self.finished, self.frame = list(other.segments), other.finished, other.frame
         self._last_speed = other._last_speed
+        self._integral, self._last_stamp = other._integral, other._last_stamp
         mine, theirs = self.localizer, other.localizer
         if isinstance(mine, BeliefLocalizer) and isinstance(theirs, BeliefLocalizer):
             mine.filter.set_state(theirs.filter)
@@ -377,17 +389,36 @@ class Repeater:
         ccfg = self.config.control
         self.localizer.predict(Motion(stamp, travelled, self._last_speed, ccfg.forward_speed),
                                first_frame=self.frame == 0)
-        return self._answer(maps, crop, image_width)
+        dt = self._frame_period
+        if stamp is not None:
+            if self._last_stamp is not None:
+                dt = max(0.0, stamp - self._last_stamp)
+            self._last_stamp = float(stamp)
+        return self._answer(maps, crop, image_width, dt=dt)
 
-    def hold(self) -> RepeatResult:
-        """The answer for a frame the Repeater does not use; nothing changes.
+    def hold(self, stamp: float | None = None) -> RepeatResult:
+        """The answer for a frame the Repeater does not use: only the time passes.
 
         The robot loop's ``unusable`` frames (:mod:`gisthoming.loop`): the result says where
         the Repeater is (segments, progress, finished, the belief's spread) with zero heading,
-        confidence and command, and its place, progress belief, frame count and last speed
-        stay as they were, as for a frame that never came. ``frame`` is the count of frames
-        processed so far (the index the next one gets).
+        confidence and command. The progress belief moves by the distance driven until this
+        frame (``stamp``, seconds; without it the taught frame period) at the speed last sent,
+        which the robot did drive; its segments, frame count, last speed and the steering's
+        integral term stay as they were. ``frame`` is the count of frames processed so far
+        (the index the next one gets).
+
+        Raises
+        ------
+        FrameError
+            If ``stamp`` is not finite.
         """
+        if stamp is not None and not math.isfinite(stamp):
+            raise FrameError(f"stamp (s) must be a finite number, got {stamp}")
+        ccfg = self.config.control
+        self.localizer.predict(Motion(stamp, None, self._last_speed, ccfg.forward_speed),
+                               first_frame=self.frame == 0)
+        if stamp is not None:
+            self._last_stamp = float(stamp)
         if self._blank_maps is None:
             icfg = self.config.image
             self._blank_maps = self.extractor.maps(np.zeros((icfg.height, icfg.width),
@@ -433,8 +464,30 @@ class Repeater:
             out.append(blend_searches(cur, nxt, yaw[a] - yaw[place], yaw[b] - yaw[place], u))
         return out
 
-    def _answer(self, maps: GistMaps, crop: Crop, image_width: int) -> RepeatResult:
-        """Steps 1-5 of :meth:`step` after the belief's prediction: search, localize, steer."""
+    @staticmethod
+    def _taught_contrast(path: PathModel, segment: int, belief: BeliefLocalizer | None
+                         ) -> float:
+        """How decisive segment ``segment``'s keyframe search was when taught, where it is.
+
+        At the belief's place, where the route keeps each frame's contrast and the place lies
+        in that segment (far from its keyframe a view matches the keyframe less sharply, a
+        long segment's end most of all: a wall seen close up that the keyframe saw from
+        metres away); else on the keyframe's own frame (the thesis).
+        """
+        fc = path.frame_contrast
+        if belief is not None and fc is not None:
+            first = int(path.start_frames[segment])
+            last = first + int(path.frame_counts[segment])
+            if first <= belief.place < last:
+                return float(fc[belief.place])
+        return float(path.contrast[segment])
+
+    def _answer(self, maps: GistMaps, crop: Crop, image_width: int, dt: float = 0.0
+                ) -> RepeatResult:
+        """Steps 1-5 of :meth:`step` after the belief's prediction: search, localize, steer.
+
+        ``dt``: seconds since the last frame, for the steering's integral term (0: none).
+        """
         rcfg, ccfg = self.config.repeat, self.config.control
         before = list(self.segments)
         # 1. The thesis's window search of every path's current keyframe, and their fusion.
@@ -477,7 +530,7 @@ class Repeater:
         paths = []
         for path, search, key, loc, hs in zip(self.route.paths, searches, keyframe_searches,
                                               locs, heading_segments, strict=True):
-            taught = float(path.contrast[hs])
+            taught = self._taught_contrast(path, hs, belief)
             conf = 0.0 if taught <= 0 else min(1.0, max(0.0, key.weight / taught))
             paths.append(PathResult(
                 segment=loc.segment, heading_segment=hs, offset_px=search.offset / crop.scale,
@@ -499,8 +552,11 @@ class Repeater:
             curvature = float(np.mean([c[r.segment] for c, r in zip(self._curvature, paths,
                                                                      strict=True)]))
         remaining = None if belief is None else belief.remaining_m(ccfg.forward_speed)
-        command = steer(heading_rad, ccfg, stop=self.finished or maps.blank, curvature=curvature,
-                        remaining_m=remaining)
+        stop = self.finished or maps.blank
+        if not stop and self._last_speed > 0:  # summed while driving only
+            self._integral = integrate(self._integral, heading_rad, dt, ccfg)
+        command = steer(heading_rad, ccfg, stop=stop, curvature=curvature,
+                        remaining_m=remaining, integral_rad=self._integral)
         self._last_speed = float(command.linear)
         segs = sorted(r.segment for r in paths)
         result = RepeatResult(

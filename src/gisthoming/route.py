@@ -67,6 +67,11 @@ class PathModel:
         Each taught frame's coefficients along its segment's principal directions
         (:func:`~gisthoming.eigensegment.project`), N the path's frames; None for a route
         written before they were kept.
+    frame_contrast : ndarray, shape (N,), or None
+        Max - min similarity of the heading search of each taught frame's segment keyframe on
+        that frame (the keyframe's own frame: ``contrast``): how decisive the search was at
+        that place when taught, for the confidence within long segments; None for a route
+        written before it was kept.
     heading_keyframes : ndarray, shape (S, Dh), or None
         The heading template of each segment: the descriptor of the keyframe's window on a grid
         of ``TeachConfig.heading_columns`` columns (L2-normalised, same layout as a
@@ -83,6 +88,7 @@ class PathModel:
     contrast: FloatArray
     heading_keyframes: FloatArray | None = None
     frame_coefficients: FloatArray | None = None
+    frame_contrast: FloatArray | None = None
 
     def __post_init__(self) -> None:
         if self.keyframes.ndim != 2 or self.components.ndim != 3:
@@ -120,6 +126,9 @@ class PathModel:
             raise RouteError(
                 f"path array frame_coefficients has shape {c.shape}, expected ({n}, {k})"
             )
+        fc = self.frame_contrast
+        if fc is not None and fc.shape != (n,):
+            raise RouteError(f"path array frame_contrast has shape {fc.shape}, expected ({n},)")
 
     @property
     def n_segments(self) -> int:
@@ -195,6 +204,11 @@ class Route:
         What the source knew of the taught motion (all NaN when nothing).
     metadata : dict
         Free-form JSON-ready information (source, creation time, skipped frames).
+    view_yaw_px : ndarray, shape (n_frames,), or None
+        How far each taught frame had turned from the first (working px, positive = left), as
+        the views measure it: each frame's heading search against its segment's keyframe,
+        added to the keyframe's own (:class:`~gisthoming.teach.Teacher`, shared segments).
+        None for routes taught without it (see :func:`rotation_px`).
     """
 
     config: Config
@@ -203,8 +217,13 @@ class Route:
     input_size: tuple[int, int]
     motion: TaughtMotion
     metadata: dict[str, Any] = field(default_factory=dict)
+    view_yaw_px: NDArray[np.float32] | None = None
 
     def __post_init__(self) -> None:
+        v = self.view_yaw_px
+        if v is not None and (v.shape != (self.n_frames,) or not np.isfinite(v).all()):
+            raise RouteError(f"view_yaw_px must be {self.n_frames} finite values, one per "
+                             f"taught frame, got shape {v.shape}")
         if len(self.paths) != self.config.teach.n_paths:
             raise RouteError(
                 f"route has {len(self.paths)} paths but its configuration names "
@@ -245,42 +264,68 @@ MIN_TAUGHT_SPEED = 0.02
 
 
 def frame_curvature(
-    route: Route, assumed_speed: float | None = None, smooth: int = 2
+    route: Route, assumed_speed: float | None = None, smooth: int = 2,
+    px_per_rad: float | None = None,
 ) -> NDArray[np.float64]:
     """Taught curvature (1/m, positive = left) at each taught frame.
 
-    ``turn_rate / forward_speed`` of the recorded motion, averaged over the usable frames
-    within ``smooth`` frames either side (frames slower than :data:`MIN_TAUGHT_SPEED` or
-    without recorded motion are left out; 0 where none is usable, so a route without motion
-    steers on the heading alone). ``assumed_speed`` (m/s) stands in for a speed the route did
-    not record where it knows the turn rate (a camera-only route with visual turn rates,
-    ``teach.visual_rotation``).
+    ``turn_rate / forward_speed``, averaged over the usable frames within ``smooth`` frames
+    either side (frames slower than :data:`MIN_TAUGHT_SPEED` or without a turn rate or speed
+    are left out; 0 where none is usable, so a route without motion steers on the heading
+    alone). The turn rate is the views' (:func:`view_turn_rate`, with ``px_per_rad``) where
+    the route has them, else the recorded one. ``assumed_speed`` (m/s) stands in for a speed
+    the route did not record (a camera-only route).
 
     Returns
     -------
     ndarray, shape (n_frames,)
     """
-    per_frame, ok = _curvature(route, assumed_speed)
+    per_frame, ok = _curvature(route, assumed_speed, px_per_rad)
     kernel = np.ones(2 * max(0, int(smooth)) + 1)
     total = np.convolve(np.where(ok, per_frame, 0.0), kernel, mode="same")
     count = np.convolve(ok.astype(np.float64), kernel, mode="same")
     return np.where(count > 0, total / np.maximum(count, 1.0), 0.0)
 
 
-def _curvature(route: Route, assumed_speed: float | None
+def view_turn_rate(route: Route, px_per_rad: float) -> NDArray[np.float64] | None:
+    """Turn rate (rad/s, positive = left) at each taught frame, as the views measured it.
+
+    The central difference of :attr:`Route.view_yaw_px` over the frames either side, in time;
+    NaN where a stamp is unknown or does not advance. None for a route without view yaw.
+    A commanded or odometry turn rate is what the robot was told or believed it did; this is
+    the turn the camera saw (near objects passing by count towards it).
+
+    Returns
+    -------
+    ndarray, shape (n_frames,), or None
+    """
+    if route.view_yaw_px is None or route.n_frames < 2:
+        return None
+    yaw = np.asarray(route.view_yaw_px, dtype=np.float64) / px_per_rad
+    t = np.asarray(route.motion.timestamps, dtype=np.float64)
+    lo = np.maximum(np.arange(route.n_frames) - 1, 0)
+    hi = np.minimum(np.arange(route.n_frames) + 1, route.n_frames - 1)
+    dt = t[hi] - t[lo]
+    good = np.isfinite(dt) & (dt > 0)
+    return np.where(good, (yaw[hi] - yaw[lo]) / np.where(good, dt, 1.0), np.nan)
+
+
+def _curvature(route: Route, assumed_speed: float | None, px_per_rad: float | None = None
                ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Per-frame ``turn_rate / speed`` and whether it is usable, shape (n_frames,) each."""
     motion = route.motion
     speed = np.asarray(motion.forward_speed, dtype=np.float64)
     if assumed_speed is not None:
         speed = np.where(np.isfinite(speed), speed, float(assumed_speed))
-    ok = np.isfinite(speed) & np.isfinite(motion.turn_rate) & (np.abs(speed) >= MIN_TAUGHT_SPEED)
-    per_frame = np.where(ok, np.asarray(motion.turn_rate) / np.where(ok, speed, 1.0), 0.0)
+    seen = None if px_per_rad is None else view_turn_rate(route, px_per_rad)
+    rate = np.asarray(motion.turn_rate, dtype=np.float64) if seen is None else seen
+    ok = np.isfinite(speed) & np.isfinite(rate) & (np.abs(speed) >= MIN_TAUGHT_SPEED)
+    per_frame = np.where(ok, rate / np.where(ok, speed, 1.0), 0.0)
     return per_frame, ok
 
 
 def segment_curvature(
-    route: Route, p: int, assumed_speed: float | None = None
+    route: Route, p: int, assumed_speed: float | None = None, px_per_rad: float | None = None
 ) -> NDArray[np.float64]:
     """Mean taught curvature (1/m, positive = left) of each segment of path ``p``.
 
@@ -291,7 +336,7 @@ def segment_curvature(
     -------
     ndarray, shape (n_segments,)
     """
-    per_frame, ok = _curvature(route, assumed_speed)
+    per_frame, ok = _curvature(route, assumed_speed, px_per_rad)
     path = route.paths[p]
     bounds = np.append(path.start_frames, route.n_frames)
     out = np.zeros(path.n_segments)
@@ -321,6 +366,24 @@ def taught_yaw(route: Route) -> NDArray[np.float64]:
     if len(step):
         step[0] = 0.0
     return np.asarray(np.cumsum(step), dtype=np.float64)
+
+
+def rotation_px(route: Route, px_per_rad: float) -> NDArray[np.float64]:
+    """How far the route had turned at each taught frame, in working px (positive = left).
+
+    The views' own measure (:attr:`Route.view_yaw_px`) where the route has it: it agrees with
+    what the repeat's heading search sees at the taught places. Otherwise the recorded turn
+    rates integrated (:func:`taught_yaw`) times ``px_per_rad``, which drift from the views
+    wherever the commanded turn differs from the turn made (wheel slip, a driver's
+    corrections); zeros for a route without either.
+
+    Returns
+    -------
+    ndarray, shape (n_frames,)
+    """
+    if route.view_yaw_px is not None:
+        return np.asarray(route.view_yaw_px, dtype=np.float64)
+    return taught_yaw(route) * px_per_rad
 
 
 def segment_yaw(route: Route, p: int) -> NDArray[np.float64]:

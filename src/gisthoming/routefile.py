@@ -1,15 +1,18 @@
 """Reading and writing route files (``.route``): a ZIP of one JSON header and NumPy arrays.
 
-File format, version 3
+File format, version 4
 ----------------------
 A route file is a ZIP archive (members compressed with DEFLATE) that any ZIP tool can open.
 Its **first** member is ``gisthoming-route.json``, a UTF-8 JSON object with the keys:
 
 ``format``             the string ``"gisthoming-route"``.
-``format_version``     the integer ``3``. Version 2 files (per-path heading templates, no
-                       frame coefficients, no ``layout``) are read as routes segmented each
-                       path on its own (:data:`OLD_SEGMENTATION`); version 1 files, written
-                       before heading templates, as routes with ``teach.heading_columns = 0``.
+``format_version``     the integer ``4``. Version 3 files (no ``view_yaw`` or
+                       ``frame_contrast`` in the layout) are read as routes without the
+                       views' rotation or per-frame contrast; version 2 files (per-path
+                       heading templates, no frame coefficients, no ``layout``) as routes
+                       segmented each path on its own (:data:`OLD_SEGMENTATION`); version 1
+                       files, written before heading templates, as routes with
+                       ``teach.heading_columns = 0``.
 ``gisthoming_version`` the version of gisthoming that wrote the file (or ``"unknown"``).
 ``created``            ISO-8601 UTC time of writing, e.g. ``"2024-05-01T12:00:00Z"``.
 ``config``             the full configuration (``Config.to_dict()``; tuples are JSON lists).
@@ -17,11 +20,13 @@ Its **first** member is ``gisthoming-route.json``, a UTF-8 JSON object with the 
 ``metadata``           free-form JSON object (tuples come back as lists).
 ``paths``              one ``{"offset_px": int, "n_segments": S}`` per path, in path order.
 ``storage``            ``"float32"``, ``"float16"`` or ``"q8"`` (``config.teach.storage``).
-``layout``             ``{"heading": H, "union_columns": C, "frame_coefficients": bool}``:
+``layout``             ``{"heading": H, "union_columns": C, "frame_coefficients": bool,
+                       "view_yaw": bool, "frame_contrast": bool}``:
                        H ``"none"`` (no heading templates), ``"per_path"`` (``path{p}/
                        heading_keyframes``) or ``"union"`` (``heading/union``: the paths share
                        their segments and their windows lie on one grid of heading columns, C
-                       columns wide); whether ``path{p}/frame_coefficients`` are stored.
+                       columns wide); whether ``path{p}/frame_coefficients``,
+                       ``heading/view_yaw_px`` and ``path{p}/frame_contrast`` are stored.
 ``arrays``             ``{name: {"dtype", "shape", "encoding", "sha256"}}`` for every array.
 ``header_sha256``      SHA-256 (hex) of the canonical JSON text of the parsed header ``h``
                        without this key: ``json.dumps(h, sort_keys=True, separators=(",", ":"))``
@@ -56,6 +61,12 @@ name                            shape      stored dtype
 ``path{p}/frame_coefficients``  (N, k)     float16 (float32 under float32 storage), when
                                            the layout says so: each taught frame's
                                            coefficients along its segment's directions
+``path{p}/frame_contrast``      (N,)       float16 (float32 under float32 storage), when
+                                           the layout says so: the keyframe search's max -
+                                           min similarity on each taught frame
+``heading/view_yaw_px``         (N,)       float32, when the layout says so: how far each
+                                           taught frame had turned from the first, as the
+                                           views measure it (working px, left > 0)
 ``motion/timestamps``           (N,)       float64 (NaN where unknown)
 ``motion/forward_speed``        (N,)       float32 (NaN where unknown)
 ``motion/turn_rate``            (N,)       float32 (NaN where unknown)
@@ -133,7 +144,7 @@ from gisthoming.jsonio import create_temp, place_temp, remove_stale_temps, write
 from gisthoming.route import PathModel, Route, TaughtMotion
 
 FORMAT_NAME = "gisthoming-route"
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 HEADER_MEMBER = "gisthoming-route.json"
 
 #: Most taught frames a route may have (about 18 hours at 15 frames per second).
@@ -210,9 +221,13 @@ def _layout(storage: str, n_paths: int, form: _Form) -> dict[str, tuple[str, str
     }
     if form.coefficients:
         per_path["frame_coefficients"] = ("float32" if storage == "float32" else "float16", "raw")
+    if form.contrast:
+        per_path["frame_contrast"] = ("float32" if storage == "float32" else "float16", "raw")
     out = {f"path{p}/{n}": v for p in range(n_paths) for n, v in per_path.items()}
     if form.heading == "union":
         out |= _descriptor_layout("heading/union", storage)
+    if form.view_yaw:
+        out["heading/view_yaw_px"] = ("float32", "raw")
     return out | {f"motion/{n}": (d, "raw") for n, d in _MOTION.items()}
 
 
@@ -222,16 +237,21 @@ class _Form:
 
     ``heading``: ``"none"`` (no heading templates), ``"per_path"`` (one per path and segment)
     or ``"union"`` (one per segment for the union of the paths' windows, ``union_columns``
-    columns wide); ``coefficients``: whether each path keeps its frames' coefficients.
+    columns wide); ``coefficients``: whether each path keeps its frames' coefficients;
+    ``view_yaw``: whether the route keeps its frames' rotation as the views measure it;
+    ``contrast``: whether each path keeps its frames' keyframe-search contrast.
     """
 
     heading: str
     union_columns: int
     coefficients: bool
+    view_yaw: bool = False
+    contrast: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {"heading": self.heading, "union_columns": self.union_columns,
-                "frame_coefficients": self.coefficients}
+                "frame_coefficients": self.coefficients, "view_yaw": self.view_yaw,
+                "frame_contrast": self.contrast}
 
 
 def _union(config: Config) -> tuple[int, tuple[int, ...]] | None:
@@ -256,14 +276,17 @@ def _form_of(route: Route) -> _Form:
     t = route.config.teach
     coefficients = all(p.frame_coefficients is not None
                        and p.frame_coefficients.shape[0] == route.n_frames for p in route.paths)
+    view_yaw = route.view_yaw_px is not None
+    contrast = all(p.frame_contrast is not None and p.frame_contrast.shape[0] == route.n_frames
+                   for p in route.paths)
     if t.heading_columns == 0:
-        return _Form("none", 0, coefficients)
+        return _Form("none", 0, coefficients, view_yaw, contrast)
     union = _union(route.config)
     shared = all(np.array_equal(p.start_frames, route.paths[0].start_frames)
                  for p in route.paths)
     if union is None or not shared:
-        return _Form("per_path", 0, coefficients)
-    return _Form("union", union[0], coefficients)
+        return _Form("per_path", 0, coefficients, view_yaw, contrast)
+    return _Form("union", union[0], coefficients, view_yaw, contrast)
 
 
 def _union_templates(route: Route, columns: int, firsts: tuple[int, ...]) -> NDArray[np.float32]:
@@ -341,7 +364,8 @@ def _encode(route: Route, form: _Form) -> dict[str, tuple[NDArray[Any], str]]:
     heading = route.config.teach.heading_columns > 0
     out: dict[str, NDArray[Any]] = {}
     for p, path in enumerate(route.paths):
-        extra = ("frame_coefficients",) if form.coefficients else ()
+        extra = (("frame_coefficients",) if form.coefficients else ()) + (
+            ("frame_contrast",) if form.contrast else ())
         for name in (*_vectors(heading), "eigenvalues", "contrast", *extra):
             if not np.isfinite(getattr(path, name)).all():
                 raise RouteFileError(f"cannot save route: non-finite values in path{p}/{name}")
@@ -355,6 +379,8 @@ def _encode(route: Route, form: _Form) -> dict[str, tuple[NDArray[Any], str]]:
         union = _union(route.config)
         assert union is not None
         _encode_descriptor(out, "heading/union", _union_templates(route, *union), storage)
+    if form.view_yaw:
+        out["heading/view_yaw_px"] = np.asarray(route.view_yaw_px)
     out |= {f"motion/{n}": getattr(route.motion, n) for n in _MOTION}
     layout = _layout(storage, route.n_paths, form)
     stored: dict[str, tuple[NDArray[Any], str]] = {}
@@ -386,6 +412,7 @@ def _shapes(
             "means_q8_params": (s, 2), "heading_keyframes_q8_params": (s, 2),
             "components_q8_scale": (s, k), "eigenvalues": (s, k), "frame_counts": (s,),
             "start_frames": (s,), "contrast": (s,), "frame_coefficients": (n_frames, k),
+            "frame_contrast": (n_frames,),
         }  # fmt: skip
         out |= {f"path{p}/{n}": (shape, why) for n, shape in per_path.items()}
     if form.heading == "union" and segments:
@@ -393,6 +420,7 @@ def _shapes(
         why = f"{segments[0]} segments, {form.union_columns} union columns"
         out |= {"heading/union": ((segments[0], du), why),
                 "heading/union_q8_params": ((segments[0], 2), why)}
+    out["heading/view_yaw_px"] = ((n_frames,), f"{n_frames} frames")
     return out | {f"motion/{n}": ((n_frames,), f"{n_frames} frames") for n in _MOTION}
 
 
@@ -724,20 +752,23 @@ OLD_SEGMENTATION: dict[str, Any] = {"shared_segments": False, "segment_m": [0.0,
 
 
 def _read_form(header: dict[str, Any], config: Config, version: int, path: Path) -> _Form:
-    """The file's :class:`_Form`, from its ``layout`` (version 3).
+    """The file's :class:`_Form`, from its ``layout`` (versions 3 and 4).
 
     Versions 1 and 2 hold per-path heading templates where the configuration has them, and no
-    frame coefficients.
+    frame coefficients; version 3 holds no view yaw.
     """
     heading = config.teach.heading_columns > 0
     if version <= 2:
         return _Form("per_path" if heading else "none", 0, False)
     layout = header.get("layout")
-    if not isinstance(layout, dict) or set(layout) != {"heading", "union_columns",
-                                                         "frame_coefficients"}:
+    keys = {"heading", "union_columns", "frame_coefficients"} | (
+        {"view_yaw", "frame_contrast"} if version >= 4 else set())
+    if not isinstance(layout, dict) or set(layout) != keys:
         raise _fail(path, "corrupt header: missing or invalid 'layout'")
-    form = _Form(layout["heading"], layout["union_columns"], layout["frame_coefficients"])
-    if type(form.coefficients) is not bool or type(form.union_columns) is not int:
+    form = _Form(layout["heading"], layout["union_columns"], layout["frame_coefficients"],
+                 layout.get("view_yaw", False), layout.get("frame_contrast", False))
+    if (type(form.coefficients) is not bool or type(form.union_columns) is not int
+            or type(form.view_yaw) is not bool or type(form.contrast) is not bool):
         raise _fail(path, "corrupt header: invalid 'layout'")
     allowed = ("per_path", "union") if heading else ("none",)
     if form.heading not in allowed:
@@ -795,7 +826,8 @@ def _arrays(
     """
     layout_info = header["layout"]
     form = _Form(layout_info["heading"], layout_info["union_columns"],
-                 layout_info["frame_coefficients"])
+                 layout_info["frame_coefficients"], layout_info["view_yaw"],
+                 layout_info["frame_contrast"])
     layout = _layout(header["storage"], len(header["paths"]), form)
     entries: dict[str, Any] = header["arrays"]
     if set(entries) != set(layout):
@@ -910,15 +942,19 @@ def _route(
             fields |= {
                 n: arrays[f"{base}/{n}"].astype(np.float32) for n in ("eigenvalues", "contrast")
             }
-            if layout["frame_coefficients"]:
-                fields["frame_coefficients"] = arrays[f"{base}/frame_coefficients"].astype(
-                    np.float32)
+            for name in ("frame_coefficients", "frame_contrast"):
+                if layout[name]:
+                    fields[name] = arrays[f"{base}/{name}"].astype(np.float32)
             for n, a in fields.items():
                 if not np.isfinite(a).all():
                     raise _fail(path, f"corrupt: non-finite values in {base}/{n}")
             paths.append(PathModel(offset_px=info["offset_px"], frame_counts=counts,
                                    start_frames=starts, **fields))
         motion = TaughtMotion(**{n: arrays[f"motion/{n}"].astype(np.float64) for n in _MOTION})
+        view_yaw = (arrays["heading/view_yaw_px"].astype(np.float32) if layout["view_yaw"]
+                    else None)
+        if view_yaw is not None and not np.isfinite(view_yaw).all():
+            raise _fail(path, "corrupt: non-finite values in heading/view_yaw_px")
         return Route(
             config=config,
             paths=tuple(paths),
@@ -926,6 +962,7 @@ def _route(
             input_size=tuple(header["input_size"]),
             motion=motion,
             metadata=header["metadata"],
+            view_yaw_px=view_yaw,
         )
     except RouteFileError:
         raise

@@ -49,8 +49,8 @@ from gisthoming.config import Config
 from gisthoming.eigensegment import fit_eigensegment, project
 from gisthoming.errors import RouteError
 from gisthoming.gist import GistExtractor
-from gisthoming.gistmaps import GistMaps
-from gisthoming.heading import Window, path_windows, search_headings
+from gisthoming.gistmaps import GistMaps, normalize_descriptors
+from gisthoming.heading import Window, combine_searches, path_windows, search_headings
 from gisthoming.preprocess import working_image
 from gisthoming.route import PathModel, Route, TaughtMotion
 
@@ -77,6 +77,7 @@ class _PathBuilder:
     eigenvalues: list[FloatArray] = field(default_factory=list)
     counts: list[int] = field(default_factory=list)
     coefficients: list[FloatArray] = field(default_factory=list)
+    frame_contrast: list[float] = field(default_factory=list)
     starts: list[int] = field(default_factory=list)
     contrast: list[float] = field(default_factory=list)
     current: list[FloatArray] = field(default_factory=list)
@@ -85,10 +86,16 @@ class _PathBuilder:
         """Angle (rad) of ``d`` from the current segment's keyframe (pi/2 before the first)."""
         return descriptor_angle(d, self.keyframes[-1]) if self.keyframes else math.pi / 2
 
-    def add(self, d: FloatArray, maps: GistMaps, frame: int, new: bool) -> None:
-        """Add one descriptor, starting a new segment with it if ``new`` (or if none yet)."""
+    def add(self, d: FloatArray, maps: GistMaps, frame: int, new: bool,
+            contrast: float = 0.0) -> None:
+        """Add one descriptor, starting a new segment with it if ``new`` (or if none yet).
+
+        ``contrast``: the current keyframe's search weight on this frame (kept for a frame
+        that does not start a segment).
+        """
         if self.keyframes and not new:
             self.current.append(d)
+            self.frame_contrast.append(contrast)
             return
         if self.keyframes:
             self._close()
@@ -100,6 +107,7 @@ class _PathBuilder:
         self.starts.append(frame)
         sim = maps.similarity_curve(d, self.window.search_lefts, self.window.width)
         self.contrast.append(float(sim.max() - sim.min()) if sim.size else 0.0)
+        self.frame_contrast.append(self.contrast[-1])
         self.current = [d]
 
     def _close(self) -> None:
@@ -128,6 +136,7 @@ class _PathBuilder:
                 np.stack(self.heading).astype(np.float32) if self.heading_columns else None
             ),
             frame_coefficients=np.concatenate(self.coefficients).reshape(-1, self.k),
+            frame_contrast=np.asarray(self.frame_contrast, dtype=np.float32),
         )
 
 
@@ -174,16 +183,10 @@ class Teacher:
         self._input_size: tuple[int, int] | None = None
         self._sizes_differ = 0
         self._motion: list[tuple[float, float, float]] = []
-        # Visual turn rate (teach.visual_rotation): the previous frame's centre-window
-        # heading template and stamp, while no turn rate has been given.
-        self._visual: tuple[NDArray[np.float32], float] | None = None
-        self._rates_given = False
-        centre = self.windows[len(self.windows) // 2]
-        self._rotation_window = Window(
-            centre.left, centre.width,
-            np.arange(max(0, centre.left - VISUAL_ROTATION_PX),
-                      min(self.config.image.width - centre.width,
-                          centre.left + VISUAL_ROTATION_PX) + 1, dtype=np.int64))
+        # The views' measure of the rotation (teach.shared_segments): each frame's yaw and the
+        # current keyframe's yaw (working px) and its paths' normalised heading templates.
+        self._view_yaw: list[float] | None = [] if t.shared_segments else None
+        self._key: tuple[float, FloatArray] | None = None
 
     @property
     def n_frames(self) -> int:
@@ -219,12 +222,17 @@ class Teacher:
         descriptors = [maps.descriptor(p.window.left, width) for p in self._paths]
         self._advance_distance(timestamp, forward_speed)
         flags = self._new_segments(descriptors)
-        for p, d, new in zip(self._paths, descriptors, flags, strict=True):
-            p.add(d, maps, self._n, new)
+        if self._view_yaw is not None:
+            self._measure_yaw(maps, any(flags))
+        # Each path's keyframe search on this frame (max - min similarity), in one batch.
+        contrast = [0.0] * len(self._paths)
+        if self._paths[0].keyframes:
+            searches = search_headings(maps, [p.keyframes[-1] for p in self._paths],
+                                       [p.window for p in self._paths])
+            contrast = [s.weight for s in searches]
+        for p, d, new, c in zip(self._paths, descriptors, flags, contrast, strict=True):
+            p.add(d, maps, self._n, new, c)
         self._motion.append((_nan(timestamp), _nan(forward_speed), _nan(turn_rate)))
-        self._rates_given |= turn_rate is not None
-        if self.config.teach.visual_rotation and not self._rates_given:
-            self._visual_turn_rate(maps, timestamp)
         self._n += 1
         return TeachStep(self._n - 1, flags, False)
 
@@ -274,34 +282,31 @@ class Teacher:
                 self._seg_start_m[k] = self._distance
         return tuple(flags)
 
-    def _visual_turn_rate(self, maps: GistMaps, timestamp: float | None) -> None:
-        """Estimate the previous frame's turn rate from how far its view moved sideways.
+    def _measure_yaw(self, maps: GistMaps, new_segment: bool) -> None:
+        """How far this frame has turned from the first, as the views measure it (working px).
 
-        The previous frame's centre-window heading template is searched within
-        ``VISUAL_ROTATION_PX`` of its place in this frame (normalised similarity); content
-        moving right means the camera turned left. The shift over the time between the stamps
-        becomes the previous frame's turn rate (rad/s, left > 0), so that a route taught without
-        odometry still knows how it turned (the rotation prior, see
-        :func:`gisthoming.route.taught_yaw`). Parallax of near objects counts as rotation.
+        The paths' heading search of the current segment's keyframe in this frame (normalised
+        similarity over the heading templates' columns, the paths' curves combined, as the
+        repeat searches), added to the keyframe's own yaw; a frame that starts a segment is
+        measured against the previous keyframe and becomes the next one. Anchored to the
+        keyframes, the measure does not drift from frame to frame, and it is what the repeat's
+        search sees at the taught places, where a recorded turn rate is what the robot was
+        told to do (see :func:`gisthoming.route.rotation_px`).
         """
-        previous, self._visual = self._visual, None
-        if timestamp is None or not np.isfinite(timestamp):
-            return  # frames without stamps: no rate, and no template worth computing
-        cols = self.config.teach.heading_columns or self.config.gist.grid[0]
-        w = self._rotation_window
-        self._visual = (maps.descriptor(w.left, w.width, cols), float(timestamp))
-        if previous is None:
-            return
-        dt = float(timestamp) - previous[1]
-        if dt <= 0:
-            return
-        search = search_headings(maps, [previous[0]], [w], similarity="normalized",
-                                 columns=cols)[0]
-        if search.weight <= 0 or search.at_edge:
-            return
-        px_per_rad = self.config.image.width / math.radians(self.config.control.hfov_deg)
-        t, v, _ = self._motion[-2]
-        self._motion[-2] = (t, v, search.offset / px_per_rad / dt)
+        assert self._view_yaw is not None
+        gist = self.config.gist
+        cols = self.config.teach.heading_columns or gist.grid[0]
+        if self._key is None:
+            yaw = 0.0
+        else:
+            searches = search_headings(maps, list(self._key[1]), list(self.windows),
+                                       similarity="normalized", columns=cols, transformed=True)
+            found = combine_searches(searches)
+            yaw = self._key[0] + found.offset if found.weight > 0 else self._view_yaw[-1]
+        self._view_yaw.append(yaw)
+        if self._key is None or new_segment:
+            views = np.stack([maps.descriptor(w.left, w.width, cols) for w in self.windows])
+            self._key = (yaw, normalize_descriptors(views, gist.n_filters, cols, gist.grid[1]))
 
     def finish(self, metadata: dict[str, Any] | None = None) -> Route:
         """Close the last segments and return the route.
@@ -334,12 +339,9 @@ class Teacher:
             input_size=self._input_size,
             motion=TaughtMotion(motion[:, 0].copy(), motion[:, 1].copy(), motion[:, 2].copy()),
             metadata=meta,
+            view_yaw_px=(None if self._view_yaw is None
+                         else np.asarray(self._view_yaw, dtype=np.float32)),
         )
-
-
-#: How far (working px) a view may move sideways between consecutive frames for the visual turn
-#: rate (60 px is 6 degrees at the default 600 px and 60 degrees).
-VISUAL_ROTATION_PX = 60
 
 
 def teach(frames: Iterable[NDArray[np.generic]], config: Config | None = None) -> Route:

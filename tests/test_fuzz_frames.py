@@ -13,6 +13,7 @@ The number of examples is small by default (a few seconds each, derandomized);
 
 from __future__ import annotations
 
+import copy
 import os
 from typing import Any
 
@@ -27,6 +28,7 @@ from hypothesis.extra import numpy as hnp
 
 from gisthoming.config import SafetyConfig
 from gisthoming.errors import FrameError
+from gisthoming.localize import Motion
 from gisthoming.loop import Action, RobotLoop
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
@@ -96,7 +98,12 @@ def test_small_and_odd_frames_never_drive(warm: RobotLoop, image: np.ndarray) ->
     loop = warm
     rep = loop.repeater
     before = (list(rep.segments), rep.frame, rep.finished)
-    belief = None if rep.belief is None else rep.belief.belief.copy()
+    # What an unusable frame may do to the belief: move it as the robot drove since the last
+    # frame (the speed last sent, one frame period without stamps), and nothing else.
+    loc = rep.localizer
+    moved = copy.deepcopy(loc, {id(loc.route): loc.route, id(loc.scorer): loc.scorer})
+    moved.predict(Motion(None, None, rep._last_speed, rep.config.control.forward_speed),
+                  first_frame=rep.frame == 0)
     try:
         step = loop.step(image)
     except FrameError:
@@ -112,7 +119,8 @@ def test_small_and_odd_frames_never_drive(warm: RobotLoop, image: np.ndarray) ->
         assert step.action is Action.UNUSABLE and step.reason
     if step.action is Action.UNUSABLE:
         assert (list(rep.segments), rep.frame, rep.finished) == before
-        assert belief is None or np.array_equal(rep.belief.belief, belief)  # type: ignore[union-attr]
+        if rep.belief is not None:
+            assert np.array_equal(rep.belief.belief, moved.filter.belief)  # type: ignore[union-attr]
         assert step.result is not None and step.result.confidence == 0.0
 
 

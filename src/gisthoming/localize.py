@@ -34,7 +34,7 @@ from gisthoming.eigensegment import frame_reconstructions, reconstruction_simila
 from gisthoming.gistmaps import GistMaps
 from gisthoming.heading import HeadingSearch, Window
 from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
-from gisthoming.route import PathModel, Route, rotation_px
+from gisthoming.route import PathModel, Route, frame_period, rotation_px
 
 FloatArray = NDArray[np.float32]
 IntArray = NDArray[np.int64]
@@ -370,18 +370,13 @@ class BeliefLocalizer:
         self.route, self.scorer = route, scorer
         self.spread = repeat.view_spread_rad
         self.estimates_pace = distance is None
-        stamps = np.asarray(route.motion.timestamps, dtype=np.float64)
-        self._frame_period = 0.0  # the taught frame period (0: unknown)
+        self._frame_period = frame_period(route)  # the taught frame period (0: unknown)
         if distance is not None:
             self.filter = ProgressFilter(distance, repeat.motion_noise)
-            self._frame_period = float(np.median(np.diff(stamps)))
             self.description = "progress belief moved by the distance driven"
         else:
             self.filter = pace_filter(route.n_frames, repeat.motion_noise, repeat.pace_range,
                                       repeat.pace_change)
-            if stamps.size == route.n_frames and np.isfinite(stamps).all():
-                period = float(np.median(np.diff(stamps)))
-                self._frame_period = period if period > 0 else 0.0
             r = repeat.pace_range
             self.description = (f"progress belief at about one taught frame per frame, pace "
                                 f"{1 / r:.2g}x to {r:.3g}x estimated from the views")

@@ -56,7 +56,14 @@ from gisthoming.localize import (
 )
 from gisthoming.preprocess import Crop, crop_for, working_image
 from gisthoming.progress import ProgressFilter
-from gisthoming.route import PathModel, Route, frame_curvature, rotation_px, segment_curvature
+from gisthoming.route import (
+    PathModel,
+    Route,
+    frame_curvature,
+    frame_period,
+    rotation_px,
+    segment_curvature,
+)
 
 FloatArray = NDArray[np.float32]
 
@@ -260,10 +267,7 @@ class Repeater:
         self._frame_curvature = frame_curvature(route, assumed, px_per_rad=px_per_rad)
         self._yaw_px = rotation_px(route, px_per_rad)
         # Seconds between frames where no stamps say (the taught frame period; 0: unknown).
-        stamps = np.asarray(route.motion.timestamps, dtype=np.float64)
-        steps = np.diff(stamps) if stamps.size > 1 else np.zeros(0)
-        self._frame_period = (float(np.median(steps)) if steps.size and np.isfinite(steps).all()
-                              and np.median(steps) > 0 else 0.0)
+        self._frame_period = frame_period(route)
         self._blank_maps: GistMaps | None = None
         self.reset(start_segment)
 

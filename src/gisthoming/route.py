@@ -368,6 +368,15 @@ def taught_yaw(route: Route) -> NDArray[np.float64]:
     return np.asarray(np.cumsum(step), dtype=np.float64)
 
 
+def frame_period(route: Route) -> float:
+    """The taught frame period in seconds (median time between stamps); 0 where unknown."""
+    stamps = np.asarray(route.motion.timestamps, dtype=np.float64)
+    if stamps.size < 2 or not np.isfinite(stamps).all():
+        return 0.0
+    period = float(np.median(np.diff(stamps)))
+    return period if period > 0 else 0.0
+
+
 def rotation_px(route: Route, px_per_rad: float) -> NDArray[np.float64]:
     """How far the route had turned at each taught frame, in working px (positive = left).
 

@@ -333,6 +333,7 @@ def test_cli_teach_from_a_bag(teach_bag: Path, tmp_path: Path,
     assert route.motion.timestamps[0] == pytest.approx((T0 - 5_000_000) * 1e-9)
 
 
+@pytest.mark.slow
 def test_cli_repeat_moves_the_belief_by_the_recorded_speed(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun], tmp_path: Path,
     capsys: pytest.CaptureFixture[str],

@@ -378,6 +378,7 @@ def test_summary_text_without_jsonl(route: Path, folders: tuple[Path, Path]) -> 
     assert lines[2].startswith("localization: progress belief")
 
 
+@pytest.mark.slow
 def test_repeat_config_thesis_and_safety(route: Path, folders: tuple[Path, Path],
                                         tmp_path: Path) -> None:
     """repeat --config sets the repeat, control and safety sections; --thesis the thesis's
@@ -493,6 +494,7 @@ def test_broken_pipe_on_jsonl_stdout_is_quiet(route: Path, folders: tuple[Path, 
 # --- 2. a video file -------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_teach_and_repeat_from_mjpg_video(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun], route: Path, tmp_path: Path
 ) -> None:
@@ -997,6 +999,7 @@ def test_motion_summary_says_what_the_route_knows() -> None:
 # --- demo ------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_demo_writes_route_log_and_picture(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     result = ok(run_cli("demo", "--synthetic", "--out", out, "-q", timeout=120))
@@ -1009,6 +1012,7 @@ def test_demo_writes_route_log_and_picture(tmp_path: Path) -> None:
     assert picture is not None and picture.shape[1] == 2 * 640
 
 
+@pytest.mark.slow
 def test_repeat_records_a_video_and_a_live_view(route: Path, folders: tuple[Path, Path],
                                                tmp_path: Path) -> None:
     pytest.importorskip("rerun")

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from gisthoming.errors import GisthomingError
-from gisthoming.evaluation.baselines import best_match, sad, thumbnail, thumbnails
+from gisthoming.evaluation.baselines import best_match, sad, thumbnail
 from gisthoming.evaluation.cli import main
 from gisthoming.evaluation.groundtruth import (
     GroundTruthError,
@@ -154,7 +154,7 @@ def test_thumbnail_is_patch_normalised() -> None:
 
 def test_thumbnail_sad_identical_sequences_give_perfect_recall() -> None:
     frames = _random_frames(12)
-    refs = thumbnails(frames)
+    refs = np.stack([thumbnail(im).ravel() for im in frames])
     answers_global, answers_track, prev = [], [], 0
     for im in frames:
         d = sad(thumbnail(im).ravel(), refs)
@@ -213,6 +213,7 @@ def synthetic_json(
     return json.loads(buf.getvalue()), json.loads(out.read_text(encoding="utf-8"))
 
 
+@pytest.mark.slow
 def test_synthetic_every_method_reports_numbers(
     synthetic_json: tuple[dict[str, Any], dict[str, Any]],
 ) -> None:
@@ -255,6 +256,7 @@ def test_synthetic_output_file_is_self_describing(
     assert len(output["ground_truth"]["query"]) == summary["dataset"]["queries_scored"]
 
 
+@pytest.mark.slow
 def test_same_ground_truth_and_table(
     synthetic_dataset: tuple[Path, Path, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -311,6 +313,7 @@ def test_command_user_errors_are_one_line_exit_2(
     assert message in err
 
 
+@pytest.mark.slow
 def test_config_sets_what_every_method_starts_from(
     synthetic_dataset: tuple[Path, Path, Path], synthetic_json: tuple[dict[str, Any], Any],
     tmp_path: Path, capsys: pytest.CaptureFixture[str],
@@ -333,6 +336,7 @@ def test_config_sets_what_every_method_starts_from(
     assert default["gisthoming"]["tracking"] != answers["gisthoming"]["tracking"]
 
 
+@pytest.mark.slow
 def test_method_runs_and_reports_only_the_chosen_methods(
     synthetic_dataset: tuple[Path, Path, Path], synthetic_json: tuple[dict[str, Any], Any],
     tmp_path: Path, capsys: pytest.CaptureFixture[str],
@@ -365,6 +369,7 @@ def test_method_runs_and_reports_only_the_chosen_methods(
     assert data["settings"]["config"]["teach"]["n_components"] == 5
 
 
+@pytest.mark.slow
 def test_plot_writes_a_png(synthetic_dataset: tuple[Path, Path, Path], tmp_path: Path) -> None:
     pytest.importorskip("matplotlib")
     ref, query, gt = synthetic_dataset
@@ -379,6 +384,7 @@ def test_plot_writes_a_png(synthetic_dataset: tuple[Path, Path, Path], tmp_path:
 # --- the real corridor data ------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_corridor_tracking_beats_keyframe_global(
     shared_dir: Callable[..., Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -409,3 +415,23 @@ def test_corridor_tracking_beats_keyframe_global(
         print()
         for name, s in m.items():
             print(f"{name:18s} " + " ".join(f"{k}={s[k]}" for k in SUMMARY_KEYS))
+
+
+def test_frames_of_a_folder_are_read_when_used_and_checked_when_listed(tmp_path: Path) -> None:
+    from gisthoming.errors import SourceError
+    from gisthoming.evaluation.localization import FolderImages, load_frames
+
+    frames = _random_frames(3)
+    folder = tmp_path / "run"
+    folder.mkdir()
+    for i, im in enumerate(frames):
+        cv2.imwrite(str(folder / f"f{i}.png"), im)
+    run = load_frames(folder, "reference")
+    assert isinstance(run.images, FolderImages) and len(run) == 3  # file names, no pixels
+    assert run.names == ["f0.png", "f1.png", "f2.png"]
+    for a, b in zip(run.images, frames, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(run.images[-1], frames[-1])
+    (folder / "f1.png").write_bytes(b"not a png")
+    with pytest.raises(SourceError, match=r"reference: .*f1\.png"):
+        load_frames(folder, "reference")

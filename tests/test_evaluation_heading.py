@@ -242,6 +242,7 @@ def test_command_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert "is a folder" in run("--output", str(tmp_path))
 
 
+@pytest.mark.slow
 def test_stromovka(shared_dir: Callable[..., Path], capsys: pytest.CaptureFixture[str]) -> None:
     root = shared_dir(*STROMOVKA)
     argv = [

@@ -66,6 +66,7 @@ LAYERS: dict[str, int] = {
     "plotting": LIBRARY,
     "jsonio": LIBRARY,
     "commandline": LIBRARY,
+    "threads": LIBRARY,  # one thread per step (threadpoolctl, OpenCV)
     # 2: I/O and tools
     "bag": TOOLS,
     "dashboard": TOOLS,
@@ -93,6 +94,9 @@ LAYERS: dict[str, int] = {
     "sim.recording": TOOLS,
     "sim.source": TOOLS,
     "sim.plots": TOOLS,
+    "sim.parallel": TOOLS,
+    "sim.sweep": TOOLS,
+    "sim.loopbench": TOOLS,
     "ros2": TOOLS,
     "ros2.params": TOOLS,
     "ros2.node": TOOLS,

@@ -310,6 +310,7 @@ def test_cli_repeat_sends_zero_on_unusable_frames(
     assert [r["action"] for r in records].count("drive") == 6
 
 
+@pytest.mark.slow
 def test_the_simulator_stops_on_unusable_frames(monkeypatch: pytest.MonkeyPatch) -> None:
     """Closed loop: every fourth camera frame comes as 6x8 pixels; those steps send zero, the
     Repeater does not see them, and the robot still reaches the goal on the others."""

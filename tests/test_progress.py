@@ -466,6 +466,7 @@ def test_non_finite_stamp_or_distance_is_refused_and_changes_nothing(
     assert rep.frame == 0
 
 
+@pytest.mark.slow
 def test_predict_is_the_same_in_chunks_and_bounded_over_a_wide_belief(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

@@ -605,6 +605,7 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("inherited", ["default", "ignored"])
 def test_gisthoming_ros2_process_teaches_and_saves_on_sigint(
     ros_env: int, tmp_path: Path, synthetic_runs: tuple[SyntheticRun, SyntheticRun],
@@ -669,6 +670,7 @@ def test_wiring_into_the_main_gisthoming_parser(
     assert capsys.readouterr().err.strip().splitlines()[-1].startswith("gisthoming: error: ")
 
 
+@pytest.mark.slow
 def test_latency_command_json(ros_env: int, capsys: pytest.CaptureFixture[str]) -> None:
     from gisthoming.ros2 import latency
 
@@ -683,6 +685,7 @@ def test_latency_command_json(ros_env: int, capsys: pytest.CaptureFixture[str]) 
 # --- closed loop with the simulator ----------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_node_drives_the_simulated_robot_home(harness: Callable[..., Harness],
                                               tmp_path: Path) -> None:
     """The node's /cmd_vel is the only thing that moves the robot: camera -> node -> wheels."""

@@ -50,6 +50,7 @@ def world(tmp_path: Path) -> tuple[Path, Path]:
     return xml, route
 
 
+@pytest.mark.slow
 def test_simulate_a_user_world_end_to_end(world: tuple[Path, Path], tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     xml, route = world
@@ -80,6 +81,7 @@ def test_simulate_a_user_world_end_to_end(world: tuple[Path, Path], tmp_path: Pa
     assert cv2.imread(str(out / "top.png")) is not None
 
 
+@pytest.mark.slow
 def test_same_seed_same_trials(world: tuple[Path, Path], capsys: pytest.CaptureFixture[str]
                                ) -> None:
     xml, route = world
@@ -111,6 +113,7 @@ def test_camera_only_teaches_without_motion(world: tuple[Path, Path], tmp_path: 
     assert Repeater(taught).estimates_pace and not Repeater(taught).uses_motion
 
 
+@pytest.mark.slow
 def test_the_ending_of_a_builtin_route_is_reported(capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["simulate", "tight", "--ending", "wall", "--trials", "1", "--json", "-q",
                  "--length", "1.5", "--width", "320", "--height", "240"])
@@ -119,6 +122,7 @@ def test_the_ending_of_a_builtin_route_is_reported(capsys: pytest.CaptureFixture
     assert summary["scenario"] == "tight" and summary["ending"] == "wall"
 
 
+@pytest.mark.slow
 def test_the_bundled_atrium_world_teaches_and_repeats(capsys: pytest.CaptureFixture[str]
                                                       ) -> None:
     """examples/worlds/atrium.xml: three rooms, two turns, its PNG posters next to the file."""

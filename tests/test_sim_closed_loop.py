@@ -23,6 +23,8 @@ from gisthoming.sim.experiment import builtin_scenes, run_experiment
 from gisthoming.sim.runs import TeachRun, TrialConfig, repeat_trial, teach_run
 from gisthoming.sources import open_source
 
+pytestmark = pytest.mark.slow  # closed-loop runs
+
 HALLWAY_M = 3.0
 
 

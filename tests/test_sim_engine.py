@@ -137,3 +137,48 @@ def test_missing_files(tmp_path: Path) -> None:
                                       "</mujoco>")
     with pytest.raises(SimulationError, match=r"bad\.xml"):
         Simulator(user_scene(tmp_path / "bad.xml", tmp_path / "r.csv"), SMALL)
+
+
+def test_band_rows_cover_the_working_image_and_are_centred() -> None:
+    from gisthoming.config import ImageConfig
+    from gisthoming.preprocess import crop_for
+    from gisthoming.sim.engine import band_rows
+
+    for cam in (CameraConfig(), SMALL, CameraConfig(width=320, height=240),
+                CameraConfig(width=640, height=360)):
+        top, bottom = band_rows(cam, ImageConfig())
+        crop = crop_for((cam.width, cam.height), ImageConfig())
+        used = round(ImageConfig().height / crop.scale)
+        assert top == cam.height - bottom  # centred on the optical axis
+        assert top <= crop.y0 and crop.y0 + used <= bottom
+        assert bottom - top <= used + 2  # and no more than that
+
+
+def test_a_band_render_is_the_full_render_there_and_black_elsewhere() -> None:
+    from gisthoming.config import ImageConfig
+    from gisthoming.preprocess import working_image
+    from gisthoming.sim.engine import band_rows
+
+    cam = CameraConfig(width=320, height=240, hfov_deg=60.0)
+    rows = band_rows(cam, ImageConfig())
+    scene = SceneSource(name="probe", waypoints=np.array([[0.0, 0.0], [1.0, 0.0]]), mjcf=WORLD)
+    with Simulator(scene, cam) as full, Simulator(scene, cam, rows=rows) as band:
+        for pose in (Pose(0.0, 0.0, 0.0), Pose(0.5, 0.2, 0.4), Pose(-1.0, 0.5, 1.2)):
+            full.set_pose(pose)
+            band.set_pose(pose)
+            a, b = full.render(), band.render()
+            assert b.shape == a.shape
+            assert not b[: rows[0]].any() and not b[rows[1]:].any()
+            inside = np.abs(a[rows[0]:rows[1]].astype(int) - b[rows[0]:rows[1]])
+            # The same rays: pixels agree but for a grey level of rounding here and there.
+            assert inside.mean() < 0.2 and (inside <= 1).mean() > 0.99
+            wa, _ = working_image(a, ImageConfig())
+            wb, _ = working_image(b, ImageConfig())
+            assert np.abs(wa - wb).mean() < 0.2
+
+
+def test_a_band_must_be_centred_in_the_frame() -> None:
+    scene = SceneSource(name="probe", waypoints=np.array([[0.0, 0.0], [1.0, 0.0]]), mjcf=WORLD)
+    for rows in ((0, 100), (10, 130), (60, 60)):
+        with pytest.raises(ValueError, match="centred"):
+            Simulator(scene, SMALL, rows=rows)

@@ -175,6 +175,7 @@ def test_the_viewer_imports_neither_the_simulator_nor_ros() -> None:
     assert done.stdout.strip() == "[]"  # nor Rerun, until a viewer is made
 
 
+@pytest.mark.slow
 def test_simulate_view_records_the_first_trial_over_the_taught_path(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("rerun")

@@ -437,10 +437,31 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from gisthoming.bench import THREAD_VARIABLES
 
     env = dict(os.environ, **{v: "1" for v in THREAD_VARIABLES})
-    cmd = [sys.executable, "-m", "gisthoming.bench"] + (["--json"] if args.json else [])
+    json_flag = ["--json"] if args.json else []
+    if args.loop:
+        try:
+            import mujoco  # noqa: F401
+        except ImportError:
+            raise GisthomingError("--loop needs the simulator: pip install 'gisthoming[sim]'"
+                                  ) from None
     if not args.json:
         print("benchmarking (a few seconds)...", file=sys.stderr)
-    return subprocess.call(cmd, env=env)
+    if not args.loop:
+        return subprocess.call([sys.executable, "-m", "gisthoming.bench", *json_flag], env=env)
+    step = subprocess.run([sys.executable, "-m", "gisthoming.bench", *json_flag], env=env,
+                          stdout=subprocess.PIPE, text=True)
+    # The loop as a user's process runs it: no thread variables.
+    plain = {k: v for k, v in os.environ.items() if k not in THREAD_VARIABLES}
+    loop = subprocess.run([sys.executable, "-m", "gisthoming.sim.loopbench", *json_flag],
+                          env=plain, stdout=subprocess.PIPE, text=True)
+    if step.returncode or loop.returncode:
+        return step.returncode or loop.returncode
+    if args.json:
+        print(json.dumps(json.loads(step.stdout) | {"loop": json.loads(loop.stdout)}))
+    else:
+        print(step.stdout.rstrip("\n"))
+        print(loop.stdout.rstrip("\n"))
+    return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -568,6 +589,10 @@ def build_parser() -> argparse.ArgumentParser:
         "storage. Needs no data; takes a few seconds.",
     )  # fmt: skip
     b.add_argument("--json", action="store_true", help="print the figures as JSON")
+    b.add_argument("--loop", action="store_true",
+                   help="also time the repeat step inside the simulator's loop against the same "
+                   "frames alone, with no thread variables set (needs the 'sim' extra; about "
+                   "20 s more)")
     b.set_defaults(func=cmd_bench)
 
     d = sub.add_parser(

@@ -53,6 +53,7 @@ from gisthoming.config import ImageConfig, SafetyConfig
 from gisthoming.control import STOP, Command
 from gisthoming.preprocess import Crop, check_frame, working_image
 from gisthoming.repeat import Repeater, RepeatResult
+from gisthoming.threads import single_threaded
 
 PACE_WARNING_FRAMES = 50
 """Consecutive frames with the pace belief at the limit of its range before a warning."""
@@ -336,6 +337,7 @@ class RobotLoop:
 
     # --- one step ---------------------------------------------------------------------------
 
+    @single_threaded
     def step(self, image: NDArray[np.uint8], *, stamp: float | None = None,
              travelled: float | None = None, age_s: float | None = None, name: str = "",
              truth_pose: NDArray[np.float64] | None = None) -> LoopStep:

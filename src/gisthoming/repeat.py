@@ -64,6 +64,7 @@ from gisthoming.route import (
     rotation_px,
     segment_curvature,
 )
+from gisthoming.threads import single_threaded
 
 FloatArray = NDArray[np.float32]
 
@@ -345,6 +346,7 @@ class Repeater:
         """
         return isinstance(self.localizer, BeliefLocalizer) and self.localizer.pace_at_limit
 
+    @single_threaded
     def step(
         self,
         image: NDArray[np.generic],
@@ -377,6 +379,7 @@ class Repeater:
         return self.step_maps(maps, crop, image_width=int(image.shape[1]), stamp=stamp,
                               travelled=travelled)
 
+    @single_threaded
     def step_maps(
         self,
         maps: GistMaps,

@@ -53,6 +53,7 @@ from gisthoming.gistmaps import GistMaps, normalize_descriptors
 from gisthoming.heading import Window, combine_searches, path_windows, search_headings
 from gisthoming.preprocess import working_image
 from gisthoming.route import PathModel, Route, TaughtMotion
+from gisthoming.threads import single_threaded
 
 FloatArray = NDArray[np.float32]
 
@@ -193,6 +194,7 @@ class Teacher:
         """Frames used so far (blank frames excluded)."""
         return self._n
 
+    @single_threaded
     def add(
         self,
         image: NDArray[np.generic],
@@ -308,6 +310,7 @@ class Teacher:
             views = np.stack([maps.descriptor(w.left, w.width, cols) for w in self.windows])
             self._key = (yaw, normalize_descriptors(views, gist.n_filters, cols, gist.grid[1]))
 
+    @single_threaded
     def finish(self, metadata: dict[str, Any] | None = None) -> Route:
         """Close the last segments and return the route.
 

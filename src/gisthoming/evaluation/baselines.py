@@ -13,8 +13,6 @@ counterpart of gisthoming's local window.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -59,11 +57,6 @@ def thumbnail(
     norm = np.divide(centred, std, out=np.zeros_like(centred), where=std > 1e-6)
     out: FloatArray = norm.reshape(h, w).astype(np.float32)
     return out
-
-
-def thumbnails(images: Sequence[NDArray[np.generic]]) -> FloatArray:
-    """:func:`thumbnail` of every image, flattened: shape (N, 64 * 32)."""
-    return np.stack([thumbnail(im).ravel() for im in images]).astype(np.float32)
 
 
 def sad(query: FloatArray, references: FloatArray) -> NDArray[np.float64]:

@@ -57,7 +57,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -82,11 +82,12 @@ from gisthoming.localize import keyframe_similarity
 from gisthoming.preprocess import working_image
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
-from gisthoming.sources import ImageFolder
+from gisthoming.sources import ImageFolder, read_image
 from gisthoming.teach import Teacher
 
 IntArray = NDArray[np.int64]
 ImageList = Sequence[NDArray[np.generic]]
+FloatArray = NDArray[np.float32]
 
 DEFAULT_METHOD = "gisthoming"
 EIGENSEGMENT_COMPONENTS = {"eigensegment-k2": 2, "eigensegment-k10": 10, "eigensegment-k50": 50}
@@ -109,19 +110,48 @@ SUMMARY_KEYS = (
 OUTPUT_FORMAT = "gisthoming-localization-evaluation"
 
 
+class FolderImages(Sequence[NDArray[np.uint8]]):
+    """The images of a folder, read from disk when indexed (not held in memory).
+
+    Parameters
+    ----------
+    files : sequence of Path
+        Image files, all readable (:func:`load_frames` checks them).
+    """
+
+    def __init__(self, files: Sequence[Path]) -> None:
+        self.files = list(files)
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    @overload
+    def __getitem__(self, index: int) -> NDArray[np.uint8]: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> list[NDArray[np.uint8]]: ...
+
+    def __getitem__(self, index: int | slice) -> NDArray[np.uint8] | list[NDArray[np.uint8]]:
+        if isinstance(index, slice):
+            return [read_image(f) for f in self.files[index]]
+        return read_image(self.files[index])
+
+
 @dataclass(frozen=True)
 class Frames:
-    """The frames of one run, read into memory.
+    """The frames of one run.
 
     Attributes
     ----------
-    images : list of ndarray, each (H, W) or (H, W, 3) uint8
+    images : sequence of ndarray, each (H, W) or (H, W, 3) uint8
+        A list, or :class:`FolderImages` (read from disk on use, so a run of thousands of
+        frames does not fill the memory).
     names : list of str
         File names, in the order used (natural name order).
     description : str
     """
 
-    images: list[NDArray[np.uint8]]
+    images: Sequence[NDArray[np.uint8]]
     names: list[str]
     description: str
 
@@ -130,7 +160,9 @@ class Frames:
 
 
 def load_frames(folder: str | Path, what: str = "images") -> Frames:
-    """Read every image of a folder (natural name order).
+    """The images of a folder (natural name order), each read once now to check it.
+
+    Only the file list is kept: the images are read again when used (:class:`FolderImages`).
 
     Parameters
     ----------
@@ -146,10 +178,10 @@ def load_frames(folder: str | Path, what: str = "images") -> Frames:
     try:
         source = ImageFolder(folder)
         with source:
-            frames = list(source)
+            names = [f.name for f in source]  # reads (and checks) every image
     except SourceError as exc:
         raise SourceError(f"{what}: {exc}") from exc
-    return Frames([f.image for f in frames], [f.name for f in frames], source.description)
+    return Frames(FolderImages(source.files), names, source.description)
 
 
 @dataclass
@@ -330,24 +362,34 @@ class _RouteRun:
     tracking_answers: list[list[int]] = field(default_factory=list)
 
 
-def _teach(
-    images: ImageList, config: Config, *, timeline: bool = False
-) -> tuple[Route, IntArray]:
-    """Teach a route; also return the reference index of each taught (non-blank) frame.
+def _teach_all(
+    images: ImageList, configs: Sequence[tuple[Config, bool]], *, thumbs: bool = False
+) -> tuple[list[tuple[Route, IntArray]], FloatArray | None]:
+    """Teach one route per configuration in one pass over the images.
 
-    ``timeline``: record a constant speed of one unit of distance per reference frame.
+    Each configuration comes with ``timeline``: record a constant speed of one unit of distance
+    per reference frame. Returns every route with the reference index of each taught
+    (non-blank) frame, and the images' thumbnails (``thumbs``; shape (N, P)) or None.
     """
-    teacher = Teacher(config)
-    used = [
-        i for i, im in enumerate(images)
-        if not teacher.add(im, timestamp=float(i) if timeline else None,
-                           forward_speed=1.0 if timeline else None).blank
-    ]
-    try:
-        route = teacher.finish()
-    except RouteError as exc:
-        raise RouteError(f"reference: {exc}") from exc
-    return route, np.asarray(used, dtype=np.int64)
+    teachers = [Teacher(cfg) for cfg, _ in configs]
+    used: list[list[int]] = [[] for _ in configs]
+    small: list[FloatArray] = []
+    for i, im in enumerate(images):
+        for (_, timeline), teacher, u in zip(configs, teachers, used, strict=True):
+            step = teacher.add(im, timestamp=float(i) if timeline else None,
+                               forward_speed=1.0 if timeline else None)
+            if not step.blank:
+                u.append(i)
+        if thumbs:
+            small.append(baselines.thumbnail(im).ravel())
+    out = []
+    for teacher, u in zip(teachers, used, strict=True):
+        try:
+            route = teacher.finish()
+        except RouteError as exc:
+            raise RouteError(f"reference: {exc}") from exc
+        out.append((route, np.asarray(u, dtype=np.int64)))
+    return out, (np.stack(small).astype(np.float32) if thumbs else None)
 
 
 def _route_run(name: str, route: Route, used: IntArray, config: Config | None = None
@@ -415,12 +457,18 @@ def evaluate_localization(
         base = base.replace(**{"teach.threshold_rad": float(threshold_rad)})
     timings: dict[str, float] = {}
 
-    # Teach one route per number of components (the default's k is reused, not re-taught).
+    # Teach one route per number of components (the default's k is reused, not re-taught),
+    # and the constant-speed route, in one pass over the reference frames.
     t0 = time.perf_counter()
-    taught: dict[int, tuple[Route, IntArray]] = {}
     wanted_k = {k for name, k in EIGENSEGMENT_COMPONENTS.items() if name in chosen}
-    for k in sorted({base.teach.n_components, *wanted_k}):
-        taught[k] = _teach(reference.images, base.replace(**{"teach.n_components": k}))
+    ks = sorted({base.teach.n_components, *wanted_k})
+    constant_speed = "gisthoming-constant-speed" in chosen
+    thumbs = "thumbnail-sad" in chosen
+    configs = [(base.replace(**{"teach.n_components": k}), False) for k in ks]
+    if constant_speed:
+        configs.append((base, True))
+    routes, ref_thumbs = _teach_all(reference.images, configs, thumbs=thumbs)
+    taught: dict[int, tuple[Route, IntArray]] = dict(zip(ks, routes, strict=False))
     timings["teach"] = time.perf_counter() - t0
     default_k = base.teach.n_components
     frame_by_frame = base.replace(**{"repeat.progress_belief": False})
@@ -439,9 +487,7 @@ def evaluate_localization(
     # The constant-speed assumption: one unit of distance per reference frame, and this many
     # units per query frame.
     rate = (n_ref - 1) / max(1, n_query - 1)
-    constant_speed = "gisthoming-constant-speed" in chosen
-    cs_route, cs_used = (_teach(reference.images, base, timeline=True) if constant_speed
-                         else (droute, dused))
+    cs_route, cs_used = routes[-1] if constant_speed else (droute, dused)
     cs_run = _route_run("gisthoming-constant-speed", cs_route, cs_used)
     cs_global = Repeater(cs_route)
     cs_global.reset(anywhere=True)
@@ -455,7 +501,6 @@ def evaluate_localization(
         )
         if run.name in chosen
     ]
-    thumbs = "thumbnail-sad" in chosen
     paths = droute.paths
     centre = len(paths) // 2
 
@@ -470,10 +515,6 @@ def evaluate_localization(
     seg_of_ref[dused] = (
         np.searchsorted(paths[centre].start_frames, np.arange(dused.size), side="right") - 1
     )
-    t0 = time.perf_counter()
-    ref_thumbs = baselines.thumbnails(reference.images) if thumbs else None
-    timings["thumbnails"] = time.perf_counter() - t0
-
     kf_global: list[list[int]] = []
     kf_tracking: list[list[int]] = []
     kf_prev = [0] * len(paths)

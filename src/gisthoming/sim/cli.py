@@ -107,6 +107,16 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--path-tolerance", type=float, default=1.0, metavar="M",
                    help="a trial succeeds only if it never strays more than M metres from the "
                    "taught path (default 1.0)")
+    s.add_argument("--grid", metavar="GRID.json",
+                   help='sweep configuration values: a JSON object of option lists, e.g. '
+                   '{"control.integral_s": [0, 10]}; every combination is taught and repeated '
+                   "with the same trials, one table row each")
+    s.add_argument("--jobs", type=int, metavar="N",
+                   help="repeat the trials in N processes (default: the machine's cores); the "
+                   "numbers are those of a serial run")
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="repeat the trials on a Dask cluster (e.g. tcp://10.0.0.5:8786; needs "
+                   "the 'cluster' extra, and gisthoming on the workers)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_simulate)
 
@@ -125,6 +135,8 @@ def check_options(args: argparse.Namespace) -> None:
         raise GisthomingError(f"--video-every must be >= 1, got {args.video_every}")
     if args.seed < 0:
         raise GisthomingError(f"--seed must be >= 0, got {args.seed}")
+    if getattr(args, "jobs", None) is not None and args.jobs < 1:
+        raise GisthomingError(f"--jobs must be >= 1, got {args.jobs}")
     if args.length is not None and not (math.isfinite(args.length)
                                         and args.length >= MIN_LENGTH_M):
         raise GisthomingError(
@@ -186,6 +198,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from gisthoming.plotting import require_matplotlib
 
         require_matplotlib()  # fail now, not after the trials
+    if args.scheduler is not None:
+        from gisthoming.sim.parallel import connect
+
+        connect(args.scheduler).close()  # fail now, not after the teach run
+    from gisthoming.sim.parallel import default_jobs
+
+    jobs = min(args.jobs or default_jobs(), args.trials)
     tc = trial_config(args)
     changes: dict[str, Any] = {}
     if args.paths is not None:
@@ -203,6 +222,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise GisthomingError("--ending applies to built-in scenarios; a --world file ends "
                               "where it ends")
     ending = None if args.world is not None else args.ending or "corridor"
+    if args.grid is not None:
+        clash = [o for o, v in (("--video", args.video), ("--view", args.view),
+                                ("--plot", args.plot), ("--save-route", args.save_route)) if v]
+        if clash:
+            raise GisthomingError(f"--grid makes one table of many runs; {', '.join(clash)} "
+                                  "records one run: leave it out")
     if args.world is not None:
         from gisthoming.sim.engine import user_scene
 
@@ -215,6 +240,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             teach_lighting=args.teach_lighting, repeat_lighting=args.repeat_lighting,
             ending=ending or "corridor",
         )
+    if args.grid is not None:
+        return _sweep(args, config, tc, teach_scene, repeat_scene, ending, jobs)
     recorders: list[DashboardRecorder] = []
     viewers: list[Observer] = []
 
@@ -234,7 +261,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                 config=config, trial=tc,
                                 progress=progress_factory(args.quiet),
                                 watch=watch if args.video or args.view else None,
-                                ending=ending)
+                                ending=ending, jobs=jobs, scheduler=args.scheduler)
     except BaseException:
         for r in recorders:
             r.discard()
@@ -267,6 +294,44 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             if path:
                 print(f"wrote {what} {path}")
     return 0 if report.summary.successes == report.summary.trials else 1
+
+
+def _sweep(args: argparse.Namespace, config: Any, tc: Any, teach_scene: Any, repeat_scene: Any,
+           ending: str | None, jobs: int) -> int:
+    """``--grid``: one run per combination of values; print one table; exit 0 when all ran."""
+    from gisthoming.sim.experiment import run_experiment
+    from gisthoming.sim.sweep import grid_configs, grid_points, load_grid, sweep_rows, sweep_table
+
+    grid = load_grid(args.grid)
+    points = grid_points(grid)
+    configs = grid_configs(config, points)  # every value checked before anything runs
+    reports = []
+    for k, (point, cfg) in enumerate(zip(points, configs, strict=True)):
+        if not args.quiet:
+            label = ", ".join(f"{key}={json.dumps(v)}" for key, v in point.items())
+            print(f"grid {k + 1}/{len(points)}: {label}", file=sys.stderr)
+        reports.append(run_experiment(teach_scene, repeat_scene, trials=args.trials,
+                                      seed=args.seed, config=cfg, trial=tc,
+                                      progress=progress_factory(args.quiet), ending=ending,
+                                      jobs=jobs, scheduler=args.scheduler))
+    rows = sweep_rows(points, reports)
+    if args.output:
+        from gisthoming.jsonio import write_json_atomic
+
+        full = [{"values": point, **report.to_dict()}
+                for point, report in zip(points, reports, strict=True)]
+        write_json_atomic(Path(args.output), {"scenario": reports[0].scenario, "grid": grid,
+                                              "runs": full})
+    if args.json:
+        print(json.dumps({"scenario": reports[0].scenario, "grid": grid, "runs": rows}))
+    else:
+        first = reports[0]
+        print(f"{first.scenario}: {len(points)} configurations x {args.trials} trials, seed "
+              f"{args.seed}")
+        print(sweep_table(rows))
+        if args.output:
+            print(f"wrote results {args.output}")
+    return 0
 
 
 def warn(text: str) -> None:
@@ -334,6 +399,9 @@ def table(report: Any) -> str:
         f"per frame: render {tt['render_ms']:.1f} ms (teach) / {rt['render_ms']:.1f} ms "
         f"(repeat), gisthoming {tt['gisthoming_ms']:.1f} / {rt['gisthoming_ms']:.1f} ms; "
         f"{tt['fps']:.0f} / {rt['fps']:.0f} frames/s; wall time teach {tt['seconds']:.1f} s, "
-        f"repeats {rt['seconds']:.1f} s"
+        f"repeats {_number(d['timing']['repeat_wall_seconds'], '.1f')} s"
+        + (f" ({jobs} processes)" if (jobs := d["settings"].get("jobs", 1)) > 1 else "")
+        + (f" (Dask cluster {d['settings']['scheduler']})"
+           if d["settings"].get("scheduler") else "")
     )
     return "\n".join(lines)

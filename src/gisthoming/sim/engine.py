@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gisthoming.config import ImageConfig
+from gisthoming.preprocess import crop_for
 from gisthoming.sim.errors import SimulationError
 from gisthoming.sim.robot import Pose
 from gisthoming.sim.scoring import Polyline
@@ -220,6 +222,21 @@ def user_scene(world: str | os.PathLike[str], route: str | os.PathLike[str]) -> 
                        lighting="as in the file")
 
 
+def band_rows(camera: CameraConfig, image: ImageConfig) -> tuple[int, int]:
+    """The camera rows ``[top, bottom)`` the working image is made from, centred.
+
+    The band of the frame that :func:`~gisthoming.preprocess.working_image` cuts, widened to
+    be symmetric about the optical axis (so a camera with the same focal length and a narrower
+    vertical field of view renders exactly those rows).
+    """
+    crop = crop_for((camera.width, camera.height), image)
+    rows = round(image.height / crop.scale)  # as working_image cuts them
+    y0 = int(crop.y0)
+    y1 = min(camera.height, y0 + rows)
+    top = max(0, min(y0, camera.height - y1))
+    return top, camera.height - top
+
+
 class Simulator:
     """A compiled world with the robot; renders the camera at the robot's pose.
 
@@ -227,6 +244,10 @@ class Simulator:
     ----------
     scene : SceneSource
     camera : CameraConfig, optional
+    rows : (int, int), optional
+        Render only the camera rows ``[top, bottom)`` (centred on the optical axis, as
+        :func:`band_rows` gives them): :meth:`render` still returns the full frame, black
+        outside the band. The rows are the pixels a full render has there, in less time.
 
     Raises
     ------
@@ -234,11 +255,20 @@ class Simulator:
         If MuJoCo is missing, the MJCF does not compile, or no renderer can be made.
     """
 
-    def __init__(self, scene: SceneSource, camera: CameraConfig | None = None) -> None:
+    def __init__(self, scene: SceneSource, camera: CameraConfig | None = None, *,
+                 rows: tuple[int, int] | None = None) -> None:
         self.mujoco: Any = import_mujoco()
         mj = self.mujoco
         self.scene = scene
         self.camera = camera or CameraConfig()
+        height = self.camera.height
+        if rows is None:
+            rows = (0, height)
+        top, bottom = rows
+        if not (0 <= top < bottom <= height and top == height - bottom):
+            raise ValueError(f"rows must be a band [top, bottom) centred in 0..{height}, "
+                             f"got {rows}")
+        self.rows = (top, bottom)
         try:
             if scene.path is not None:
                 spec = mj.MjSpec.from_file(str(scene.path))
@@ -252,7 +282,7 @@ class Simulator:
         self.data = mj.MjData(self.model)
         self._mocap = int(self.model.body(ROBOT_BODY).mocapid[0])
         try:
-            self.renderer = mj.Renderer(self.model, self.camera.height, self.camera.width)
+            self.renderer = mj.Renderer(self.model, bottom - top, self.camera.width)
         except Exception as exc:  # GL context creation fails with several exception types
             raise SimulationError(
                 f"cannot start MuJoCo's off-screen renderer (MUJOCO_GL="
@@ -264,8 +294,9 @@ class Simulator:
     def _add_robot(self, spec: Any) -> None:
         mj = self.mujoco
         cam = self.camera
+        top, bottom = self.rows
         spec.visual.global_.offwidth = cam.width  # a larger buffer costs time per frame
-        spec.visual.global_.offheight = cam.height
+        spec.visual.global_.offheight = bottom - top
         spec.option.disableflags |= mj.mjtDisableBit.mjDSBL_FILTERPARENT
         body = spec.worldbody.add_body(name=ROBOT_BODY, mocap=True)
         body.add_geom(name=f"{ROBOT_BODY}_base", type=mj.mjtGeom.mjGEOM_BOX,
@@ -273,8 +304,10 @@ class Simulator:
                       rgba=[0.15, 0.15, 0.18, 1])
         # Camera axes in the body frame: x = robot's right (0,-1,0), y = up (0,0,1), looking
         # along -z = forward (+x): the rotation with those columns as a quaternion.
+        # The band's vertical field of view at the full frame's focal length.
+        half = math.atan(math.tan(math.radians(cam.vfov_deg) / 2) * (bottom - top) / cam.height)
         body.add_camera(name=ROBOT_CAMERA, pos=[cam.forward_m, 0, cam.height_m],
-                        quat=CAMERA_QUAT, fovy=cam.vfov_deg)
+                        quat=CAMERA_QUAT, fovy=math.degrees(2 * half))
 
     def _static_obstacles(self) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
         """Geoms the robot can hit: ids, xy centres (k, 2) and bounding radii (k,)."""
@@ -341,10 +374,18 @@ class Simulator:
         self.mujoco.mj_camlight(self.model, self.data)
 
     def render(self) -> NDArray[np.uint8]:
-        """The camera image at the current pose: BGR, shape (height, width, 3)."""
+        """The camera image at the current pose: BGR, shape (height, width, 3).
+
+        With ``rows``, black outside the rendered band.
+        """
         self.renderer.update_scene(self.data, camera=ROBOT_CAMERA)
         rgb = self.renderer.render()
-        return np.ascontiguousarray(rgb[:, :, ::-1])
+        top, bottom = self.rows
+        if (top, bottom) == (0, self.camera.height):
+            return np.ascontiguousarray(rgb[:, :, ::-1])
+        frame = np.zeros((self.camera.height, self.camera.width, 3), dtype=np.uint8)
+        frame[top:bottom] = rgb[:, :, ::-1]
+        return frame
 
     def collides(self) -> bool:
         """Whether the robot's base overlaps any obstacle at the current pose."""

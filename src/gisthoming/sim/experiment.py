@@ -9,7 +9,9 @@ file describes it.
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Callable, Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,11 +21,13 @@ from gisthoming.config import Config, RepeatConfig
 from gisthoming.loop import Observer
 from gisthoming.route import Route
 from gisthoming.sim.engine import SceneSource, Simulator
+from gisthoming.sim.parallel import ParallelTrials, TrialJob
 from gisthoming.sim.runs import (
     TeachRun,
     Timing,
     Trial,
     TrialConfig,
+    render_rows,
     repeat_trial,
     saved_route,
     teach_run,
@@ -94,6 +98,9 @@ class Report:
     ending : str or None
         What lies around the route's end in a built-in scenario
         (:data:`gisthoming.sim.worlds.ENDINGS`); None for a user's world.
+    repeat_wall_s : float or None
+        Wall-clock seconds of all repeats (less than the trials' own seconds when they ran in
+        parallel).
     """
 
     scenario: str
@@ -105,6 +112,7 @@ class Report:
     teach_timing: Timing = field(default_factory=Timing)
     repeat_timing: Timing = field(default_factory=Timing)
     ending: str | None = None
+    repeat_wall_s: float | None = None
 
     @property
     def segments(self) -> int:
@@ -116,6 +124,7 @@ class Report:
         length = self.teach.length_m
         segments = self.teach.route.segments
         finish_short = self.summary.finish_short_max_m
+        repeat_ms = self.repeat_timing.per_frame_ms()
         out: dict[str, Any] = {
             "scenario": self.scenario,
             "ending": self.ending,
@@ -136,9 +145,14 @@ class Report:
             "bytes_per_m": round(self.route_bytes / length, 1) if length > 0 else None,
             "teach_frames": self.teach.timing.frames,
             "teach_collisions": self.teach.collisions,
+            # The repeat loop's milliseconds per frame in gisthoming and in the renderer.
+            "gisthoming_ms_per_frame": round(repeat_ms["gisthoming_ms"], 3),
+            "render_ms_per_frame": round(repeat_ms["render_ms"], 3),
             "timing": {
                 "teach": _timing_dict(self.teach_timing),
                 "repeat": _timing_dict(self.repeat_timing),
+                "repeat_wall_seconds": (None if self.repeat_wall_s is None
+                                        else round(self.repeat_wall_s, 3)),
             },
             "settings": self.settings,
         }
@@ -172,6 +186,8 @@ def run_experiment(
     watch: Callable[[Route, np.ndarray[Any, np.dtype[np.float64]]], Sequence[Observer]]
     | None = None,
     ending: str | None = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
 ) -> Report:
     """Teach ``teach_scene`` once and repeat it ``trials`` times in ``repeat_scene``.
 
@@ -196,12 +212,19 @@ def run_experiment(
     ending : str, optional
         The route ending the scenes were built with (:func:`builtin_scenes`), for the report;
         None for a user's world.
+    jobs : int
+        Repeat the trials in this many processes (:mod:`gisthoming.sim.parallel`); the
+        results are those of a serial run.
+    scheduler : str, optional
+        Repeat the trials on the Dask cluster at this address instead.
     """
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
     tc = trial or TrialConfig()
     cfg = config or Config()
-    with Simulator(teach_scene, tc.camera) as sim:
+    with Simulator(teach_scene, tc.camera, rows=render_rows(tc, cfg.image)) as sim:
         expected = int(Polyline(teach_scene.waypoints).length * tc.camera.rate_hz / tc.teach_speed)
         bar = progress(expected, "teach") if progress else None
         try:
@@ -213,20 +236,51 @@ def run_experiment(
     stored, n_bytes = saved_route(taught.route)
     taught = dataclasses.replace(taught, route=stored)
     observers = list(watch(taught.route, taught.trajectory)) if watch is not None else []
+    rows = render_rows(tc, taught.route.config.image)
     results: list[Trial] = []
     repeat_timing = Timing()
-    with Simulator(repeat_scene, tc.camera) as sim:
-        for k in range(trials):
-            bar = (progress(len(taught.trajectory), f"repeat {k + 1}/{trials}")
-                   if progress else None)
-            try:
-                t = repeat_trial(sim, taught, tc, index=k, seed=seed, repeat=repeat,
-                                 observers=observers if k == 0 else (), progress=bar)
-            finally:
-                if bar is not None:
-                    bar.close()
-            results.append(t)
-            repeat_timing.add(t.timing)
+    t_repeats = time.perf_counter()
+    if jobs > 1 or scheduler is not None:
+        # Trial 0 runs here when it is watched (its observers live in this process).
+        here = [0] if observers else []
+        job = TrialJob(repeat_scene, taught, tc, seed, repeat, rows)
+        bar = progress(trials, "repeats") if progress else None
+        try:
+            with ParallelTrials(job, range(len(here), trials), jobs=max(1, jobs - len(here)),
+                                scheduler=scheduler) as pool:
+                if here:
+                    with Simulator(repeat_scene, tc.camera) as sim:
+                        results.append(repeat_trial(sim, taught, tc, index=0, seed=seed,
+                                                    repeat=repeat, observers=observers))
+                    if bar is not None:
+                        bar.update(1)
+                for t in pool:
+                    results.append(t)
+                    if bar is not None:
+                        bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+        results.sort(key=lambda t: t.index)
+    else:
+        # A watched trial renders whole frames (they are shown); its numbers are the same.
+        with (Simulator(repeat_scene, tc.camera, rows=rows) as sim,
+              Simulator(repeat_scene, tc.camera) if observers else nullcontext() as shown):
+            for k in range(trials):
+                bar = (progress(len(taught.trajectory), f"repeat {k + 1}/{trials}")
+                       if progress else None)
+                try:
+                    results.append(repeat_trial(shown if k == 0 and shown else sim,
+                                                taught, tc, index=k, seed=seed,
+                                                repeat=repeat,
+                                                observers=observers if k == 0 else (),
+                                                progress=bar))
+                finally:
+                    if bar is not None:
+                        bar.close()
+    for t in results:
+        repeat_timing.add(t.timing)
+    repeat_wall_s = time.perf_counter() - t_repeats
     settings = {
         "seed": seed,
         "teach_lighting": teach_scene.lighting,
@@ -234,12 +288,14 @@ def run_experiment(
         "trial": _plain(dataclasses.asdict(tc)),
         "paths": list(taught.route.config.teach.path_offsets),
         "repeat": _plain(dataclasses.asdict(repeat or taught.route.config.repeat)),
+        "jobs": 1 if scheduler is not None else jobs,
+        "scheduler": scheduler,
     }
     return Report(
         scenario=teach_scene.name, ending=ending, teach=taught, trials=results,
         summary=summarize([t.score for t in results]),
         route_bytes=n_bytes, settings=settings,
-        teach_timing=taught.timing, repeat_timing=repeat_timing,
+        teach_timing=taught.timing, repeat_timing=repeat_timing, repeat_wall_s=repeat_wall_s,
     )
 
 

@@ -28,12 +28,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gisthoming.config import Config, RepeatConfig, SafetyConfig
+from gisthoming.config import Config, ImageConfig, RepeatConfig, SafetyConfig
 from gisthoming.loop import Action, Observer, RobotLoop
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
 from gisthoming.routefile import load_route, save_route
-from gisthoming.sim.engine import CameraConfig, Simulator
+from gisthoming.sim.engine import CameraConfig, Simulator, band_rows
 from gisthoming.sim.robot import DiffDrive, DriveConfig, PathFollower, Pose, offset_pose, start_pose
 from gisthoming.sim.scoring import Polyline, SuccessCriteria, TrialScore, score_trial
 from gisthoming.teach import Teacher
@@ -64,6 +64,10 @@ class TrialConfig:
         odometry or ``cmd_vel``). False: only the frames and their stamps, as a camera without
         odometry gives; the route then repeats with the pace belief
         (``repeat.progress_belief``), no curvature feed-forward and no rotation prior.
+    render_band : bool
+        Render only the rows of the camera frame that the working image is cut from
+        (:func:`~gisthoming.sim.engine.band_rows`; the frame is black elsewhere), in less
+        time. A watched trial (video, live view) renders whole frames.
     """
 
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -75,6 +79,7 @@ class TrialConfig:
     timeout_factor: float = 2.0
     abort_factor: float = 2.0
     record_motion: bool = True
+    render_band: bool = True
 
     def __post_init__(self) -> None:
         for name in ("teach_speed", "timeout_factor", "abort_factor"):
@@ -181,6 +186,11 @@ def _look(sim: Simulator, pose: Pose, timing: Timing) -> tuple[NDArray[np.uint8]
     image = sim.render()
     timing.render_s += time.perf_counter() - t0
     return image, hit
+
+
+def render_rows(trial: TrialConfig, image: ImageConfig) -> tuple[int, int] | None:
+    """The camera rows a trial renders (``Simulator(rows=...)``): the band, or None (all)."""
+    return band_rows(trial.camera, image) if trial.render_band else None
 
 
 def sim_config(config: Config, trial: TrialConfig) -> Config:

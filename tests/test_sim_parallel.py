@@ -1,0 +1,88 @@
+"""Trials in parallel (local processes and a local Dask cluster) give a serial run's numbers."""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from gisthoming.cli import main
+from gisthoming.sim.engine import CameraConfig
+from gisthoming.sim.experiment import Report, builtin_scenes, run_experiment
+from gisthoming.sim.runs import TrialConfig
+
+pytestmark = pytest.mark.slow  # closed-loop runs
+
+TC = TrialConfig(camera=CameraConfig(width=320, height=240))
+
+
+@pytest.fixture(scope="module")
+def serial() -> Report:
+    scene, again = builtin_scenes("hallway", length_m=1.5)
+    return run_experiment(scene, again, trials=3, seed=2, trial=TC)
+
+
+def _same(a: Report, b: Report) -> None:
+    assert [t.index for t in b.trials] == [0, 1, 2]
+    for s, p in zip(a.trials, b.trials, strict=True):
+        np.testing.assert_array_equal(s.trajectory, p.trajectory)
+        np.testing.assert_array_equal(s.heading_px, p.heading_px)
+        assert s.score == p.score and s.actions == p.actions
+    assert a.summary == b.summary
+
+
+def test_trials_in_two_processes_are_the_serial_trials(serial: Report) -> None:
+    scene, again = builtin_scenes("hallway", length_m=1.5)
+    parallel = run_experiment(scene, again, trials=3, seed=2, trial=TC, jobs=2)
+    _same(serial, parallel)
+    assert parallel.settings["jobs"] == 2
+    # The trials differ from each other (so equality above says something).
+    assert not np.array_equal(serial.trials[0].trajectory[:20], serial.trials[1].trajectory[:20])
+
+
+def test_trials_on_a_local_dask_cluster_are_the_serial_trials(serial: Report) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        scene, again = builtin_scenes("hallway", length_m=1.5)
+        remote = run_experiment(scene, again, trials=3, seed=2, trial=TC,
+                                scheduler=cluster.scheduler_address)
+    _same(serial, remote)
+    assert remote.settings["scheduler"].startswith("tcp://127.0.0.1:")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--jobs", "0"], "--jobs must be >= 1"),
+    (["--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
+    (["--scheduler", "nonsense"], "address is [tcp://]HOST:PORT"),
+])
+def test_bad_parallel_options_are_one_line(extra: list[str], message: str,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("distributed")
+    extra = [e.format(port=_free_port()) for e in extra]
+    args = ["simulate", "hallway", "--length", "1.5", "--trials", "2", "-q",
+            "--width", "320", "--height", "240", *extra]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_json_reports_where_the_time_goes(capsys: pytest.CaptureFixture[str]) -> None:
+    main(["simulate", "hallway", "--length", "1.5", "--trials", "2", "--jobs", "2", "-q",
+          "--json", "--width", "320", "--height", "240"])
+    d = json.loads(capsys.readouterr().out)
+    assert d["gisthoming_ms_per_frame"] > 0 and d["render_ms_per_frame"] > 0
+    assert d["gisthoming_ms_per_frame"] == d["timing"]["repeat"]["gisthoming_ms"]
+    wall = d["timing"]["repeat_wall_seconds"]
+    assert wall > 0 and d["settings"]["jobs"] == 2

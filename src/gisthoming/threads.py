@@ -6,8 +6,9 @@ wake-ups than it gains. Worse, the pools' threads spin while they wait: beside a
 another process on a two-core robot computer they take the cores those need, and a 6 ms step
 became 30 ms inside the simulator. So :func:`one_thread` runs a step with the pools limited to
 one thread (:mod:`threadpoolctl` for BLAS, ``cv2.setNumThreads`` for OpenCV) and gives them
-back their sizes afterwards: the rest of the process keeps its own settings, and no environment
-variable is needed. scipy.fft is always called with ``workers=1``.
+back their sizes afterwards: outside the steps the process keeps its own settings, and no
+environment variable is needed. (The pools' sizes are process-wide: another thread's BLAS call
+made while a step runs is single-threaded too.) scipy.fft is always called with ``workers=1``.
 
 Nested calls limit once; the limit costs about 15 microseconds a step.
 """

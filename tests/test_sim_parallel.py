@@ -86,3 +86,35 @@ def test_json_reports_where_the_time_goes(capsys: pytest.CaptureFixture[str]) ->
     assert d["gisthoming_ms_per_frame"] == d["timing"]["repeat"]["gisthoming_ms"]
     wall = d["timing"]["repeat_wall_seconds"]
     assert wall > 0 and d["settings"]["jobs"] == 2
+
+
+class _Count:
+    """An observer of the watched trial: counts its steps and keeps the frames' shapes."""
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.shapes: set[tuple[int, ...]] = set()
+
+    def on_step(self, step: object) -> None:
+        self.steps += 1
+        image = getattr(step, "image", None)
+        if image is not None:
+            self.shapes.add(image.shape)
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_watched_trial_runs_here_beside_the_workers(serial: Report) -> None:
+    scene, again = builtin_scenes("hallway", length_m=1.5)
+    seen = _Count()
+    watched = run_experiment(scene, again, trials=3, seed=2, trial=TC, jobs=2,
+                             watch=lambda route, path: [seen])
+    _same(serial, watched)  # watching changes no number
+    assert seen.steps == serial.trials[0].score.frames
+    here = _Count()
+    _same(serial, run_experiment(scene, again, trials=3, seed=2, trial=TC, jobs=1,
+                                 watch=lambda route, path: [here]))
+    assert here.steps == seen.steps and here.shapes == seen.shapes
+    # The observers are shown whole frames.
+    assert seen.shapes == {(240, 320, 3)}

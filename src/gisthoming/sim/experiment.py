@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
-from contextlib import nullcontext
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,6 +27,7 @@ from gisthoming.sim.runs import (
     Timing,
     Trial,
     TrialConfig,
+    WholeFrames,
     render_rows,
     repeat_trial,
     saved_route,
@@ -249,9 +250,10 @@ def run_experiment(
             with ParallelTrials(job, range(len(here), trials), jobs=max(1, jobs - len(here)),
                                 scheduler=scheduler) as pool:
                 if here:
-                    with Simulator(repeat_scene, tc.camera) as sim:
+                    with (Simulator(repeat_scene, tc.camera, rows=rows) as sim,
+                          _shown(repeat_scene, tc, rows, observers) as shown):
                         results.append(repeat_trial(sim, taught, tc, index=0, seed=seed,
-                                                    repeat=repeat, observers=observers))
+                                                    repeat=repeat, observers=shown))
                     if bar is not None:
                         bar.update(1)
                 for t in pool:
@@ -263,17 +265,15 @@ def run_experiment(
                 bar.close()
         results.sort(key=lambda t: t.index)
     else:
-        # A watched trial renders whole frames (they are shown); its numbers are the same.
         with (Simulator(repeat_scene, tc.camera, rows=rows) as sim,
-              Simulator(repeat_scene, tc.camera) if observers else nullcontext() as shown):
+              _shown(repeat_scene, tc, rows, observers) as shown):
             for k in range(trials):
                 bar = (progress(len(taught.trajectory), f"repeat {k + 1}/{trials}")
                        if progress else None)
                 try:
-                    results.append(repeat_trial(shown if k == 0 and shown else sim,
-                                                taught, tc, index=k, seed=seed,
+                    results.append(repeat_trial(sim, taught, tc, index=k, seed=seed,
                                                 repeat=repeat,
-                                                observers=observers if k == 0 else (),
+                                                observers=shown if k == 0 else (),
                                                 progress=bar))
                 finally:
                     if bar is not None:
@@ -297,6 +297,17 @@ def run_experiment(
         route_bytes=n_bytes, settings=settings,
         teach_timing=taught.timing, repeat_timing=repeat_timing, repeat_wall_s=repeat_wall_s,
     )
+
+
+@contextmanager
+def _shown(scene: SceneSource, tc: TrialConfig, rows: tuple[int, int] | None,
+           observers: Sequence[Observer]) -> Iterator[Sequence[Observer]]:
+    """The watched trial's observers, shown whole frames where the trial renders a band."""
+    if not observers or rows is None:
+        yield observers
+        return
+    with Simulator(scene, tc.camera) as whole:
+        yield [WholeFrames(whole, observers)]
 
 
 def _plain(d: dict[str, Any]) -> dict[str, Any]:

@@ -17,6 +17,7 @@ Every trial is seeded: the start offsets, the actuation noise and the wheel slip
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tempfile
 import time
@@ -29,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.config import Config, ImageConfig, RepeatConfig, SafetyConfig
-from gisthoming.loop import Action, Observer, RobotLoop
+from gisthoming.loop import Action, LoopStep, Observer, RobotLoop
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
 from gisthoming.routefile import load_route, save_route
@@ -67,7 +68,8 @@ class TrialConfig:
     render_band : bool
         Render only the rows of the camera frame that the working image is cut from
         (:func:`~gisthoming.sim.engine.band_rows`; the frame is black elsewhere), in less
-        time. A watched trial (video, live view) renders whole frames.
+        time. The observers of a watched trial (video, live view) are shown whole frames
+        (:class:`WholeFrames`).
     """
 
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -176,6 +178,33 @@ class Trial:
     collisions: int
     timing: Timing
     actions: dict[str, int] = field(default_factory=dict)
+
+
+class WholeFrames:
+    """Observers shown whole camera frames of a trial that renders only the band.
+
+    Each step's frame is rendered again, whole, at the step's true pose by ``sim`` (a
+    :class:`~gisthoming.sim.engine.Simulator` without ``rows``), and the observers (a
+    dashboard, a live view) get that; the robot loop keeps the band it was given. So watching
+    a trial does not change its numbers. The time counts as the observers' (not gisthoming's).
+    """
+
+    def __init__(self, sim: Simulator, observers: Sequence[Observer]) -> None:
+        self.sim = sim
+        self.observers = list(observers)
+
+    def on_step(self, step: LoopStep) -> None:
+        """Pass ``step`` on with its whole frame."""
+        if step.image is not None and step.truth_pose is not None:
+            self.sim.set_pose(Pose(*(float(v) for v in step.truth_pose)))
+            step = dataclasses.replace(step, image=self.sim.render())
+        for observer in self.observers:
+            observer.on_step(step)
+
+    def close(self) -> None:
+        """Close the observers."""
+        for observer in self.observers:
+            observer.close()
 
 
 def _look(sim: Simulator, pose: Pose, timing: Timing) -> tuple[NDArray[np.uint8], bool]:

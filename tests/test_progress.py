@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gisthoming.config import Config, RepeatConfig
+from gisthoming.config import Config, ControlConfig, RepeatConfig
+from gisthoming.localize import BeliefLocalizer
 from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
 from gisthoming.repeat import Repeater
 from gisthoming.synthetic import SyntheticRun
@@ -493,3 +494,50 @@ def test_predict_is_the_same_in_chunks_and_bounded_over_a_wide_belief(
     tracemalloc.stop()
     assert peak < 200e6, peak  # 11 x 30,000 x 30,000 float64 in one pass: 79 GB
     assert wide.belief.sum() == pytest.approx(1.0)
+
+
+def test_the_final_approach_counts_down_the_distance_driven(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """Once the belief, sure of itself, places the robot in the route's last 0.3 m, the rest is
+    counted down by the distance driven: a belief the views then pull back finishes anyway,
+    and the approach speed follows the fewer metres left."""
+    from gisthoming.localize import Motion
+
+    teach_run, _ = synthetic_runs
+    route = _route(teach_run, motion=True)
+    rep = Repeater(route)
+    n = route.n_frames
+    for k in range(n - 5):
+        rep.step(teach_run.frames[k], travelled=0.05)
+    loc = rep.localizer
+    assert isinstance(loc, BeliefLocalizer)
+    assert loc.approach is not None  # entered with the belief's metres left
+    left0 = loc.approach[0]
+    assert 0.1 < left0 <= 0.3 and loc.approach_left_m() == pytest.approx(left0 - loc.approach[1])
+    # The views pull the belief a quarter of a metre back; the robot drives on 5 cm a frame.
+    back = n - 11
+    driven0 = loc.approach[1]
+    finished_after = None
+    for j in range(8):
+        loc.predict(Motion(None, 0.05, 0.3, 0.3), first_frame=False)
+        loc.place = back
+        left = loc.approach_left_m()
+        assert left is not None
+        assert loc.remaining_m(0.3) == pytest.approx(left)  # fewer than the belief's 0.5 m
+        if finished_after is None and loc.at_end(0.02, 0.3):
+            finished_after = j + 1
+    expected = next(j for j in range(1, 9) if left0 - (driven0 + 0.05 * j) <= 0.02 + 1e-9)
+    assert finished_after == expected
+    # Without the final approach the belief alone decides: pulled back, not finished.
+    plain = Repeater(route, control=ControlConfig(approach_m=0.0))
+    for k in range(n - 5):
+        plain.step(teach_run.frames[k], travelled=0.05)
+    ploc = plain.localizer
+    assert isinstance(ploc, BeliefLocalizer) and ploc.approach is None
+    ploc.place = back
+    assert not ploc.at_end(0.02, 0.3)
+    # A reset starts over.
+    rep.reset()
+    assert loc.approach is None
+

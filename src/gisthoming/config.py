@@ -354,7 +354,8 @@ class ControlConfig:
               "thesis's pure P controller)")
     approach_m: float = option(
         0.3, "final approach: over the route's last this many metres (by the progress belief) "
-             "the speed falls linearly to a quarter (0: full speed to the end, the thesis)")
+             "the speed falls linearly to a quarter, and the distance driven counts down the "
+             "rest from where a sure belief entered them (0: full speed to the end, the thesis)")
     integral_s: float = option(
         10.0, "integral time in s: a heading error that persists while driving (wheel slip, a "
               "turn the base does not make as taught) is summed and steered away over about "

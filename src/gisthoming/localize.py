@@ -363,10 +363,14 @@ class BeliefLocalizer:
         Taught distance of each frame (:func:`~gisthoming.progress.taught_distance`); None
         for a route that recorded no motion: the belief then spaces the frames one unit apart
         and estimates the pace (:func:`~gisthoming.progress.pace_filter`).
+    approach_m : float
+        The final approach (``control.approach_m``, for a belief by distance): the route's
+        last metres, over which the distance driven also counts down to the end
+        (:meth:`at_end`; 0: the belief alone).
     """
 
     def __init__(self, route: Route, scorer: CandidateScorer, repeat: RepeatConfig,
-                 distance: NDArray[np.float64] | None) -> None:
+                 distance: NDArray[np.float64] | None, approach_m: float = 0.0) -> None:
         self.route, self.scorer = route, scorer
         self.spread = repeat.view_spread_rad
         self.estimates_pace = distance is None
@@ -385,6 +389,10 @@ class BeliefLocalizer:
         #: The taught frame the paths answered with at the last :meth:`localize` (the median
         #: of the belief's most probable window).
         self.place = 0
+        self.approach_m = 0.0 if distance is None else float(approach_m)
+        #: The final approach, once the belief has placed the robot in it: the taught metres
+        #: left then, and the metres driven since (see :meth:`at_end`).
+        self.approach: tuple[float, float] | None = None
 
     def reset(self, segments: Sequence[int], anywhere: bool) -> None:
         """Spread the belief evenly over the centre path's segment and its two neighbours."""
@@ -394,6 +402,7 @@ class BeliefLocalizer:
         self.filter.reset((0, self.route.n_frames) if anywhere else (int(ends[lo]), int(ends[hi])))
         self._last_stamp = None
         self.place = self.filter.median
+        self.approach = None
 
     def predict(self, motion: Motion, first_frame: bool) -> None:
         """Move the belief by the distance driven since the last frame.
@@ -420,6 +429,8 @@ class BeliefLocalizer:
             self._last_stamp = float(motion.stamp)
         if not first_frame or travelled != 0.0:
             self.filter.predict(float(travelled))
+            if self.approach is not None:
+                self.approach = (self.approach[0], self.approach[1] + float(travelled))
 
     def localize(self, maps: GistMaps, segments: Sequence[int], lefts: Sequence[int],
                  aligned_to: tuple[int, Sequence[int]] | None = None) -> list[Localization]:
@@ -468,22 +479,49 @@ class BeliefLocalizer:
         bins = self.route.paths[self._centre].start_frames
         median = filt.window_median(bins, scorer.behind + scorer.ahead + 1)
         self.place = median
+        self._enter_approach()
         return [Localization(int(np.searchsorted(path.start_frames, median, side="right") - 1),
                              loc.first, loc.similarity)
                 for path, loc in zip(self.route.paths, scored, strict=True)]
 
-    def at_end(self, distance_m: float, full_speed: float) -> bool:
-        """Whether :attr:`place` is within ``distance_m`` of the route's last taught frame.
+    def _enter_approach(self) -> None:
+        """Start counting the final approach down where the belief, sure enough, enters it.
 
-        In taught metres for a belief by distance. For the pace belief (taught frames, no
-        distances) the distance is converted at the speed a route without recorded motion is
-        repeated at its taught pace (``full_speed``, m/s) and the taught frame period, and is
-        at least one taught frame (the belief's resolution; without stamps, one frame).
+        The views of a route's last metres often tell its places apart badly (a wall coming
+        close, open space): a view past the goal can pull the belief back by a quarter of a
+        metre, and the robot drives on. Over those metres the distance driven is the surer
+        measure (the final approach, ``control.approach_m``, over which the robot also slows).
+        """
+        zone = self.approach_m
+        if self.approach is not None or zone <= 0:
+            return
+        s = self.filter.distance
+        left = float(s[-1] - s[self.place])
+        if left <= zone and self.filter.spread_m <= zone / 3:
+            self.approach = (left, 0.0)
+
+    def approach_left_m(self) -> float | None:
+        """Taught metres to the end by the distance driven in the final approach (None before)."""
+        if self.approach is None:
+            return None
+        return max(0.0, self.approach[0] - self.approach[1])
+
+    def at_end(self, distance_m: float, full_speed: float) -> bool:
+        """Whether the robot is within ``distance_m`` of the route's last taught frame.
+
+        By :attr:`place`, or (in the final approach, :meth:`approach_left_m`) by the distance
+        driven since the belief placed the robot in it. In taught metres for a belief by
+        distance. For the pace belief (taught frames, no distances; no final approach) the
+        distance is converted at the speed a route without recorded motion is repeated at its
+        taught pace (``full_speed``, m/s) and the taught frame period, and is at least one
+        taught frame (the belief's resolution; without stamps, one frame).
         """
         last = len(self.filter) - 1
         if not self.estimates_pace:
             s = self.filter.distance
-            return bool(s[self.place] >= s[last] - distance_m)
+            driven = self.approach_left_m()
+            return bool(s[self.place] >= s[last] - distance_m
+                        or (driven is not None and driven <= distance_m))
         per_frame = full_speed * self._frame_period
         frames = max(1.0, distance_m / per_frame if per_frame > 0 else 0.0)
         return bool(self.place >= last - frames)
@@ -491,13 +529,16 @@ class BeliefLocalizer:
     def remaining_m(self, full_speed: float) -> float | None:
         """Taught metres from :attr:`place` to the route's end.
 
-        For the pace belief, taught frames at ``full_speed`` (m/s) times the taught frame
-        period; None without stamps (the distance is not known).
+        In the final approach the fewer of those and :meth:`approach_left_m`. For the pace
+        belief, taught frames at ``full_speed`` (m/s) times the taught frame period; None
+        without stamps (the distance is not known).
         """
         last = len(self.filter) - 1
         if not self.estimates_pace:
             s = self.filter.distance
-            return float(s[last] - s[self.place])
+            left = float(s[last] - s[self.place])
+            driven = self.approach_left_m()
+            return left if driven is None else min(left, driven)
         per_frame = full_speed * self._frame_period
         return float((last - self.place) * per_frame) if per_frame > 0 else None
 
@@ -527,18 +568,19 @@ class BeliefLocalizer:
         return bool(self.estimates_pace and r.size > 1 and max(r[0], r[-1]) > 0.5)
 
 
-def make_localizer(route: Route, scorer: CandidateScorer, repeat: RepeatConfig
-                   ) -> LocalWindow | BeliefLocalizer:
+def make_localizer(route: Route, scorer: CandidateScorer, repeat: RepeatConfig,
+                   approach_m: float = 0.0) -> LocalWindow | BeliefLocalizer:
     """The configured localizer for ``route``.
 
     With ``repeat.progress_belief``: the belief by distance for a route that recorded its
-    motion (speeds and stamps), the pace belief for one that recorded no speeds; else (the
-    thesis) the local window, with recovery unless ``localization="algorithm2"``.
+    motion (speeds and stamps; its final approach over the last ``approach_m`` metres, see
+    :meth:`BeliefLocalizer.at_end`), the pace belief for one that recorded no speeds; else
+    (the thesis) the local window, with recovery unless ``localization="algorithm2"``.
     """
     if repeat.progress_belief and route.n_frames > 1:
         distance = taught_distance(route.motion.timestamps, route.motion.forward_speed)
         if distance is not None and distance.size == route.n_frames:
-            return BeliefLocalizer(route, scorer, repeat, distance)
+            return BeliefLocalizer(route, scorer, repeat, distance, approach_m)
         if distance is None:
             return BeliefLocalizer(route, scorer, repeat, None)
     return LocalWindow(route, scorer, recover=not repeat.algorithm2)

@@ -253,7 +253,7 @@ class Repeater:
         self.windows = self.heading.windows
         scorer = CandidateScorer(route, self.windows, rcfg,
                                  px_per_radian(cfg.image.width, ccfg.hfov_deg))
-        self.localizer = make_localizer(route, scorer, rcfg)
+        self.localizer = make_localizer(route, scorer, rcfg, ccfg.approach_m)
         # A route that knows its turns but not its speeds (a camera-only route: the turns its
         # views measured) is assumed to be repeated at the speed it was taught, as the pace
         # belief assumes.
@@ -310,6 +310,7 @@ class Repeater:
         if isinstance(mine, BeliefLocalizer) and isinstance(theirs, BeliefLocalizer):
             mine.filter.set_state(theirs.filter)
             mine._last_stamp = theirs._last_stamp
+            mine.place, mine.approach = theirs.place, theirs.approach
 
     @property
     def uses_motion(self) -> bool:

@@ -300,7 +300,14 @@ def _sweep(args: argparse.Namespace, config: Any, tc: Any, teach_scene: Any, rep
            ending: str | None, jobs: int) -> int:
     """``--grid``: one run per combination of values; print one table; exit 0 when all ran."""
     from gisthoming.sim.experiment import run_experiment
-    from gisthoming.sim.sweep import grid_configs, grid_points, load_grid, sweep_rows, sweep_table
+    from gisthoming.sim.sweep import (
+        grid_configs,
+        grid_points,
+        load_grid,
+        point_label,
+        sweep_rows,
+        sweep_table,
+    )
 
     grid = load_grid(args.grid)
     points = grid_points(grid)
@@ -308,8 +315,7 @@ def _sweep(args: argparse.Namespace, config: Any, tc: Any, teach_scene: Any, rep
     reports = []
     for k, (point, cfg) in enumerate(zip(points, configs, strict=True)):
         if not args.quiet:
-            label = ", ".join(f"{key}={json.dumps(v)}" for key, v in point.items())
-            print(f"grid {k + 1}/{len(points)}: {label}", file=sys.stderr)
+            print(f"grid {k + 1}/{len(points)}: {point_label(point)}", file=sys.stderr)
         reports.append(run_experiment(teach_scene, repeat_scene, trials=args.trials,
                                       seed=args.seed, config=cfg, trial=tc,
                                       progress=progress_factory(args.quiet), ending=ending,

@@ -76,7 +76,7 @@ def grid_configs(base: Config, points: Sequence[dict[str, Any]]) -> list[Config]
         try:
             out.append(base.replace(**{k: _tuple(v) for k, v in point.items()}))
         except ConfigError as exc:
-            raise GisthomingError(f"grid combination {_label(point)}: {exc}") from None
+            raise GisthomingError(f"grid combination {point_label(point)}: {exc}") from None
     return out
 
 
@@ -84,7 +84,8 @@ def _tuple(value: Any) -> Any:
     return tuple(value) if isinstance(value, list) else value
 
 
-def _label(point: dict[str, Any]) -> str:
+def point_label(point: dict[str, Any]) -> str:
+    """``key=value, ...`` of one combination (values as JSON)."""
     return ", ".join(f"{k}={json.dumps(v)}" for k, v in point.items())
 
 

@@ -83,12 +83,14 @@ atexit.register(_close_all)
 
 
 def _simulator(job: TrialJob) -> Simulator:
-    cache: dict[str, Simulator] = getattr(_worlds, "sims", None) or {}
-    _worlds.sims = cache
+    if not hasattr(_worlds, "sims"):
+        _worlds.sims = {}
+    cache: dict[str, Simulator] = _worlds.sims
     sim = cache.get(job.key)
     if sim is None:
         for old in cache.values():  # one job at a time per thread: free the last world
             old.close()
+            _all_sims.remove(old)  # a long-lived worker (a sweep) keeps no closed worlds
         cache.clear()
         sim = Simulator(job.scene, job.trial.camera, rows=job.rows)
         cache[job.key] = sim

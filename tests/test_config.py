@@ -166,7 +166,8 @@ def test_round_trip() -> None:
 
 def test_to_dict_is_json_ready() -> None:
     d = Config().to_dict()
-    assert set(d) == {"image", "gist", "teach", "repeat", "control", "safety"}
+    assert set(d) == {"image", "gist", "teach", "repeat", "control", "safety",
+                      "relocalize"}
     assert d["teach"]["threshold_rad"] == 0.25
     json.dumps(d, allow_nan=False)
 

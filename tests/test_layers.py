@@ -50,6 +50,8 @@ LAYERS: dict[str, int] = {
     "eigensegment": MATHS,
     "heading": MATHS,
     "localize": MATHS,
+    "lost": MATHS,
+    "relocalize": MATHS,
     "progress": MATHS,
     "control": MATHS,
     "route": MATHS,

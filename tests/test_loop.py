@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from gisthoming.config import SafetyConfig
+from gisthoming.config import RelocalizeConfig, SafetyConfig
 from gisthoming.errors import ConfigError, FrameError
 from gisthoming.loop import (
     Action,
@@ -92,7 +92,7 @@ def test_blank_and_lost_stop_the_robot_and_it_drives_on_after(
     again = loop.step(frames[3])
     assert again.action is Action.DRIVE and again.changed
     assert loop.summary.actions == {"drive": 2, "finished": 0, "unusable": 0, "blank": 1,
-                                    "lost": 1, "stale": 0, "no_frame": 0}
+                                    "lost": 1, "relocalizing": 0, "stale": 0, "no_frame": 0}
 
 
 def test_a_lost_robot_is_not_moved_along_the_route(
@@ -102,8 +102,11 @@ def test_a_lost_robot_is_not_moved_along_the_route(
     the same views (noise: they say nothing) a robot that drives moves on by dead reckoning."""
     shape = synthetic_runs[1].frames[0].shape
     noise = np.random.default_rng(2).integers(0, 256, shape, dtype=np.uint8)
-    stopped = RobotLoop(Repeater(moving_route), SafetyConfig(min_confidence=1.0))
-    driving = RobotLoop(Repeater(moving_route), SafetyConfig(min_confidence=0.0))
+    # The confidence rule alone (the whole-route search would place this noise: the synthetic
+    # corridor's walls are noise textures).
+    off = RelocalizeConfig(enabled=False)
+    stopped = RobotLoop(Repeater(moving_route, relocalize=off), SafetyConfig(min_confidence=1.0))
+    driving = RobotLoop(Repeater(moving_route, relocalize=off), SafetyConfig(min_confidence=0.0))
     for k in range(30):
         a = stopped.step(noise, stamp=0.1 * k)
         b = driving.step(noise, stamp=0.1 * k)

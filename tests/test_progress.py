@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gisthoming.config import Config, ControlConfig, RepeatConfig
+from gisthoming.config import Config, ControlConfig, RelocalizeConfig, RepeatConfig
 from gisthoming.localize import BeliefLocalizer
 from gisthoming.progress import ProgressFilter, pace_filter, taught_distance
 from gisthoming.repeat import Repeater
@@ -182,7 +182,9 @@ def test_motion_prior_outweighs_a_view_that_says_nothing(
     route = _route(teach_run, motion=True)
     noise = np.random.default_rng(0).integers(0, 256, teach_run.frames[0].shape, dtype=np.uint8)
     still = [noise] * 30
-    moving = Repeater(route)
+    # The belief alone (the whole-route search would place this noise: the synthetic
+    # corridor's walls are noise textures).
+    moving = Repeater(route, relocalize=RelocalizeConfig(enabled=False))
     start = moving.localizer.place  # type: ignore[union-attr]  # the start segments' middle
     for frame in still:
         moving.step(frame, travelled=0.05)

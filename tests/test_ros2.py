@@ -261,6 +261,47 @@ def test_lost_when_confidence_is_low(harness: Callable[..., Harness], route_file
     assert not h.send(synthetic_runs[0].frames[1])["lost"]
 
 
+def call_trigger(h: Harness, name: str) -> Any:
+    client = h.peer.create_client(Trigger, name)
+    assert client.wait_for_service(timeout_sec=WAIT)
+    future = client.call_async(Trigger.Request())
+    wait_for(future.done, what=f"the {name} service")
+    return future.result()
+
+
+def test_relocalize_service_holds_the_robot_until_the_place_is_found(
+    harness: Callable[..., Harness], route_file: Path,
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file))
+    frames = synthetic_runs[1].frames
+    first = h.send(frames[0])
+    assert first["state"] == "tracking" and first["action"] == "drive" and first["linear"] > 0
+    answer = call_trigger(h, "/gisthoming/relocalize")
+    assert answer.success and "searching" in answer.message
+    statuses = []
+    for image in frames[1:15]:
+        t = time.monotonic()
+        st = h.send(image)
+        statuses.append(st)
+        if st["state"] in ("lost", "relocalizing"):
+            assert st["action"] in ("lost", "relocalizing") and st["state_reason"]
+            assert (st["linear"], st["angular"]) == (0.0, 0.0)
+            assert h.twist_after(t)[1:] == (0.0, 0.0)
+    assert statuses[0]["state"] in ("lost", "relocalizing")
+    # Found and confirmed, it goes on by itself.
+    assert statuses[-1]["state"] == "tracking" and statuses[-1]["linear"] > 0
+
+
+def test_start_anywhere_from_a_parameter(harness: Callable[..., Harness],
+                                         route_file: Path,
+                                         synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+                                         ) -> None:  # fmt: skip
+    h = harness(repeat_params(route_file, start="anywhere"))
+    st = h.send(synthetic_runs[1].frames[30])
+    assert st["state"] in ("lost", "relocalizing") and st["linear"] == 0.0
+
+
 def test_zero_twist_before_the_first_image_and_after_the_timeout(
     harness: Callable[..., Harness], route_file: Path,
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],

@@ -152,12 +152,54 @@ def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any
         "reference_teach_fps": round(1000.0 / statistics.median(ref["teach_ms"]), 2),
         "stages": {k: round(v, 3) for k, v in stages.items()},
         "segments": list(route.segments),
+        "relocalize": relocalize_cost(),
         "bytes_per_segment": {k: round(v, 1) for k, v in size.items()},
         "threads": {v: os.environ.get(v, "") for v in THREAD_VARIABLES}
         | {"opencv": _cv2_threads()},
         "machine": f"{platform.machine()} {platform.processor() or platform.system()}, "
         f"Python {platform.python_version()}, numpy {np.__version__}",
     }
+
+
+#: Segments of the long route the whole-route search is timed on (about 10 km at 3 per metre).
+RELOCALIZE_SEGMENTS = 30_000
+
+
+def relocalize_cost(segments: int = RELOCALIZE_SEGMENTS, repeats: int = 30) -> dict[str, Any]:
+    """Time the whole-route search of a lost robot over a long route (one frame).
+
+    The route's 3 paths' means and keyframes are random descriptors of the default size (the
+    search's cost depends on the sizes only); the views are taken from one real frame's gist
+    maps, at the shifts :class:`~gisthoming.lost.Relocalizer` scores.
+    """
+    from gisthoming.gist import GistExtractor
+    from gisthoming.heading import path_windows
+    from gisthoming.lost import shifted_lefts
+    from gisthoming.preprocess import working_image
+    from gisthoming.relocalize import RouteIndex, SequenceSearch
+
+    cfg = Config()
+    rng = np.random.default_rng(0)
+    size = cfg.gist.size
+    means = [rng.random((segments, size), dtype=np.float32) for _ in cfg.teach.path_offsets]
+    t0 = time.perf_counter()
+    index = RouteIndex(np.arange(segments) * 10, means, means, cfg.relocalize.index_dims)
+    build_s = time.perf_counter() - t0
+    search = SequenceSearch(np.full(segments, 1.0), cfg.relocalize.memory_frames)
+    frame = _frames(2)[1][0]
+    working, _ = working_image(frame, cfg.image)
+    maps = GistExtractor(cfg.image, cfg.gist, cfg.teach.window[1]).maps(working)
+    windows = path_windows(cfg.image.width, cfg.teach.window[0], cfg.teach.path_offsets, None)
+    lefts = [shifted_lefts(w) for w in windows]
+
+    def one_frame() -> None:
+        views = [maps.descriptors(le, w.width) for le, w in zip(lefts, windows, strict=True)]
+        search.update(index.fit(views), 0.1)
+
+    one_frame()
+    return {"segments": segments, "ms_median": round(statistics.median(_time(one_frame, repeats)),
+                                                     3),
+            "index_mb": round(index.nbytes / 2**20, 1), "build_s": round(build_s, 2)}
 
 
 def _cv2_threads() -> int:
@@ -187,6 +229,9 @@ def format_report(r: dict[str, Any]) -> str:
         f"{s['search_localize_control_ms']:.2f} ms",
         f"  teach step     median {r['teach_ms_median']:.2f} ms = {r['teach_fps']:.0f} frames/s "
         f"(reference {r['reference_teach_fps']:.1f} frames/s)",
+        f"  relocalize     {r['relocalize']['ms_median']:.2f} ms per frame: the whole-route "
+        f"search over {r['relocalize']['segments']:,} segments (index "
+        f"{r['relocalize']['index_mb']:.1f} MB, built in {r['relocalize']['build_s']:.1f} s)",
         "  route size     "
         + ", ".join(f"{k} {v / 1024:.2f} KB" for k, v in r["bytes_per_segment"].items())
         + " per segment (3 paths)",

@@ -158,6 +158,12 @@ def cmd_repeat(args: argparse.Namespace) -> int:
 
     route = load_route(args.route)
     cfg = repeat_config(route.config, args)
+    fewest = min(route.segments)
+    if not 0 <= args.start_segment < fewest:
+        raise GisthomingError(f"--start-segment must be in 0..{fewest - 1} (the route has "
+                              f"{fewest} segments), got {args.start_segment}")
+    if args.start == "anywhere" and args.start_segment:
+        raise GisthomingError("--start anywhere and --start-segment do not go together")
     if args.view:
         check_writable(Path(args.view))
     if args.video and Path(args.video).suffix.lower() in (".mp4", ".avi"):
@@ -175,10 +181,19 @@ def cmd_repeat(args: argparse.Namespace) -> int:
         # Recorded frames moved as the recording drove, not as the loop commands: the belief
         # by distance needs the recorded speeds (off without them); the pace belief is told
         # the recording drove on at full speed (RobotLoop replay).
-        repeater = Repeater(route, repeat=cfg.repeat, control=cfg.control)
+        repeater = Repeater(route, repeat=cfg.repeat, control=cfg.control,
+                            relocalize=cfg.relocalize, start_segment=args.start_segment)
         if repeater.uses_motion and (first.forward_speed is None or first.timestamp is None):
-            repeater = Repeater(route, control=cfg.control,
-                                repeat=dataclasses.replace(cfg.repeat, progress_belief=False))
+            repeater = Repeater(route, control=cfg.control, relocalize=cfg.relocalize,
+                                repeat=dataclasses.replace(cfg.repeat, progress_belief=False),
+                                start_segment=args.start_segment)
+        if args.start == "anywhere":
+            if repeater.belief is None:
+                raise GisthomingError(
+                    "--start anywhere needs the progress belief (repeat.progress_belief; the "
+                    "thesis's method and recordings without speeds of a route taught with "
+                    "them have none)")
+            repeater.reset(anywhere=True)
 
         class _Bar:
             def on_step(self, step: LoopStep) -> None:
@@ -546,6 +561,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="angular velocity limit in rad/s (default 0.6)")
     r.add_argument("--min-confidence", type=float,
                    help="below this confidence the robot is lost and stops (default 0.2)")
+    r.add_argument("--start", choices=("start", "anywhere"), default="start",
+                   help="anywhere: the frames may begin anywhere along the route; the robot "
+                   "stands until the whole-route search finds the place (default: at the "
+                   "route's start, or --start-segment)")
+    r.add_argument("--start-segment", type=int, default=0, metavar="N",
+                   help="the frames begin at segment N of the route (default 0)")
     r.add_argument("--video", metavar="FILE.mp4",
                    help="dashboard of every frame: FILE.mp4 (H.264 where imageio-ffmpeg is "
                    "installed), FILE.avi, or a folder for PNG frames")

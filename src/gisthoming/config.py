@@ -410,6 +410,50 @@ class SafetyConfig:
             )
 
 
+@dataclass(frozen=True)
+class RelocalizeConfig:
+    """Knowing when the robot is lost and finding the route again (:mod:`gisthoming.lost`).
+
+    Needs the progress belief (``repeat.progress_belief``); the thesis has neither
+    (:meth:`Config.thesis` turns it off).
+    """
+
+    enabled: bool = option(True, "search the whole route every frame, stop when the views say "
+                                 "the robot is elsewhere than the belief, seed the belief where "
+                                 "they are and go on once it agrees")
+    index_dims: int = option(32, "principal directions of the segment means kept in the "
+                                 "whole-route index (1 to 480)")
+    memory_frames: float = option(8.0, "frames over which the whole-route sequence search "
+                                       "remembers the views (>= 1)")
+    margin: float = option(0.1, "how much better (in fit: 1 is how well taught views fit "
+                                "their own segment) a place must fit the recent views than "
+                                "the rest of the route, and than the belief's place, to count")
+    lost_frames: int = option(3, "frames in a row a place outside the belief must win before "
+                                 "the robot is lost")
+    confirm_frames: int = option(5, "frames in a row the belief must agree with a found place "
+                                    "before the robot goes on")
+    search_turn: float = option(0.0, "rad/s the robot turns on the spot while lost (0: it "
+                                     "stands still)")
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first bad value."""
+        _boolean("relocalize.enabled", self.enabled)
+        if not 1 <= self.index_dims <= 4096:
+            raise ConfigError(f"relocalize.index_dims must be in 1..4096, got {self.index_dims}")
+        if not (math.isfinite(self.memory_frames) and 1 <= self.memory_frames <= 1000):
+            raise ConfigError(f"relocalize.memory_frames must be in [1, 1000], got "
+                              f"{self.memory_frames}")
+        if not (math.isfinite(self.margin) and 0 < self.margin <= 100):
+            raise ConfigError(f"relocalize.margin must be in (0, 100], got {self.margin}")
+        for name in ("lost_frames", "confirm_frames"):
+            v = getattr(self, name)
+            if not 1 <= v <= 1000:
+                raise ConfigError(f"relocalize.{name} must be in 1..1000, got {v}")
+        if not (math.isfinite(self.search_turn) and 0 <= self.search_turn <= 10):
+            raise ConfigError(f"relocalize.search_turn must be in [0, 10] rad/s, got "
+                              f"{self.search_turn}")
+
+
 SECTIONS: dict[str, type[Any]] = {
     "image": ImageConfig,
     "gist": GistConfig,
@@ -417,13 +461,14 @@ SECTIONS: dict[str, type[Any]] = {
     "repeat": RepeatConfig,
     "control": ControlConfig,
     "safety": SafetyConfig,
+    "relocalize": RelocalizeConfig,
 }
 """The configuration's sections by name."""
 
 ROUTE_SECTIONS: tuple[str, ...] = ("image", "gist", "teach")
 """Sections a route fixes when it is taught (changing them needs a new teach run)."""
 
-REPEAT_SECTIONS: tuple[str, ...] = ("repeat", "control", "safety")
+REPEAT_SECTIONS: tuple[str, ...] = ("repeat", "control", "safety", "relocalize")
 """Sections that may change at repeat time."""
 
 
@@ -437,6 +482,7 @@ class Config:
     repeat: RepeatConfig = field(default_factory=RepeatConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    relocalize: RelocalizeConfig = field(default_factory=RelocalizeConfig)
 
     def validate(self) -> Config:
         """Check every section; return ``self`` so that calls can be chained."""
@@ -447,6 +493,7 @@ class Config:
         self.repeat.validate()
         self.control.validate()
         self.safety.validate()
+        self.relocalize.validate()
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -506,6 +553,7 @@ THESIS_SETTINGS: dict[str, Any] = {
     "control.feedforward": False,
     "control.approach_m": 0.0,
     "control.integral_s": 0.0,
+    "relocalize.enabled": False,
 }
 """The settings :meth:`Config.thesis` changes (every improvement's switch)."""
 

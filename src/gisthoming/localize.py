@@ -393,6 +393,8 @@ class BeliefLocalizer:
         #: The final approach, once the belief has placed the robot in it: the taught metres
         #: left then, and the metres driven since (see :meth:`at_end`).
         self.approach: tuple[float, float] | None = None
+        #: The belief's last move (taught metres, or taught frames at the believed pace).
+        self.last_move = 0.0
 
     def reset(self, segments: Sequence[int], anywhere: bool) -> None:
         """Spread the belief evenly over the centre path's segment and its two neighbours."""
@@ -401,6 +403,15 @@ class BeliefLocalizer:
         ends = np.append(path.start_frames, self.route.n_frames)
         self.filter.reset((0, self.route.n_frames) if anywhere else (int(ends[lo]), int(ends[hi])))
         self._last_stamp = None
+        self.place = self.filter.median
+        self.approach = None
+
+    def seed(self, frames: tuple[int, int]) -> None:
+        """Spread the belief evenly over taught frames ``[a, b)`` (a lost robot found there).
+
+        The final approach starts again; the pace belief keeps its rates' prior.
+        """
+        self.filter.reset(frames)
         self.place = self.filter.median
         self.approach = None
 
@@ -427,8 +438,10 @@ class BeliefLocalizer:
             travelled = motion.speed * dt
         if motion.stamp is not None:
             self._last_stamp = float(motion.stamp)
+        self.last_move = 0.0
         if not first_frame or travelled != 0.0:
             self.filter.predict(float(travelled))
+            self.last_move = float(travelled) * (self.filter.rate if self.estimates_pace else 1.0)
             if self.approach is not None:
                 self.approach = (self.approach[0], self.approach[1] + float(travelled))
 

@@ -15,7 +15,12 @@ action         when                                                             
                too little structure to search (:func:`structure` below
                ``safety.min_structure``); the Repeater does not use it
 ``blank``      the frame carries no information (constant: black, covered)      zero
-``lost``       confidence below ``safety.min_confidence``                       zero
+``lost``       confidence below ``safety.min_confidence``, or the Repeater's        zero (or the
+               localization state is ``lost`` (:mod:`gisthoming.lost`: the views  search turn)
+               say the robot is not where its belief is, and no place on the
+               route stands out yet)
+``relocal-     the Repeater found a place on the route and confirms it           zero
+izing``        (``relocalizing``)
 ``stale``      the frame is older than ``safety.frame_timeout_s``, or stamped   zero
                further in the future than that (not used)
 ``no_frame``   no fresh frame for ``frame_timeout_s`` (:meth:`RobotLoop.idle`)  zero
@@ -154,6 +159,7 @@ class Action(enum.Enum):
     UNUSABLE = "unusable"
     BLANK = "blank"
     LOST = "lost"
+    RELOCALIZING = "relocalizing"
     STALE = "stale"
     NO_FRAME = "no_frame"
 
@@ -189,7 +195,8 @@ class LoopStep:
     truth_pose : ndarray, shape (3,), or None
         Ground truth ``(x, y, yaw)`` where a simulator knows it, for observers only.
     reason : str
-        Why the robot stops, for ``unusable`` and ``stale`` steps (``""`` otherwise).
+        Why the robot stops, for ``unusable``, ``stale``, ``lost`` (by the localization state)
+        and ``relocalizing`` steps (``""`` otherwise).
     """
 
     index: int
@@ -386,12 +393,17 @@ class RobotLoop:
             action = Action.FINISHED
         elif result.blank:
             action = Action.BLANK
+        elif result.state == "lost":
+            action = Action.LOST
+        elif result.state == "relocalizing":
+            action = Action.RELOCALIZING
         elif result.confidence < self.safety.min_confidence:
             action = Action.LOST
         else:
             action = Action.DRIVE
         self._check_pace()
-        return self._emit(action, result, image, stamp, name, truth_pose)
+        return self._emit(action, result, image, stamp, name, truth_pose, result.state_reason
+                          if action in (Action.LOST, Action.RELOCALIZING) else "")
 
     def check(self, image: NDArray[np.generic]) -> FrameCheck:
         """Whether ``image`` is usable for this loop's route (:func:`check_frame_use`)."""
@@ -427,6 +439,8 @@ class RobotLoop:
               image: NDArray[np.uint8] | None, stamp: float | None, name: str,
               truth_pose: NDArray[np.float64] | None, reason: str = "") -> LoopStep:
         command = STOP if action.stops or result is None else result.command
+        if action is Action.LOST and result is not None and result.state == "lost":
+            command = result.command  # zero, or the search turn on the spot
         if self.replay:
             if self.repeater.estimates_pace:
                 self.repeater.sent(self.repeater.config.control.forward_speed)

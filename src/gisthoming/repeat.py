@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gisthoming.config import Config, ControlConfig, RepeatConfig
+from gisthoming.config import Config, ControlConfig, RelocalizeConfig, RepeatConfig
 from gisthoming.control import Command, heading_angle, integrate, steer
 from gisthoming.errors import FrameError
 from gisthoming.gist import GistExtractor
@@ -50,10 +50,12 @@ from gisthoming.localize import (
     CandidateScorer,
     Localization,
     Motion,
+    local_window,
     localize,
     make_localizer,
     px_per_radian,
 )
+from gisthoming.lost import Relocalizer, State
 from gisthoming.preprocess import Crop, crop_for, working_image
 from gisthoming.progress import ProgressFilter
 from gisthoming.route import (
@@ -146,6 +148,12 @@ class RepeatResult:
     place : int or None
         The taught frame the progress belief places the robot at (the frame whose view the
         robot should now see); None without the belief.
+    state : str
+        The localization state (:class:`~gisthoming.lost.State`: ``tracking``,
+        ``uncertain``, ``lost``, ``relocalizing``); always ``tracking`` without
+        ``relocalize.enabled`` or the progress belief.
+    state_reason : str
+        The evidence for the state, in words (``""`` while tracking).
     """
 
     frame: int
@@ -160,6 +168,8 @@ class RepeatResult:
     command: Command
     spread_m: float | None = None
     place: int | None = None
+    state: str = State.TRACKING.value
+    state_reason: str = ""
 
     def to_dict(self, *, curves: bool = False) -> dict[str, Any]:
         """JSON-ready summary (``curves=True`` adds each path's similarity curve)."""
@@ -174,10 +184,13 @@ class RepeatResult:
             "confidence": round(self.confidence, 6),
             "spread_m": None if self.spread_m is None else round(self.spread_m, 4),
             "place": self.place,
+            "state": self.state,
             "finished": self.finished,
             "blank": self.blank,
             "paths": [],
         }
+        if self.state_reason:
+            out["state_reason"] = self.state_reason
         for p in self.paths:
             item: dict[str, Any] = {
                 "segment": p.segment,
@@ -227,8 +240,8 @@ class Repeater:
     Parameters
     ----------
     route : Route
-    repeat, control : optional
-        Override the route's stored repeat / control settings.
+    repeat, control, relocalize : optional
+        Override the route's stored repeat / control / relocalize settings.
     start_segment : int
         Segment every path starts in (default 0, the start of the route).
     """
@@ -239,12 +252,14 @@ class Repeater:
         *,
         repeat: RepeatConfig | None = None,
         control: ControlConfig | None = None,
+        relocalize: RelocalizeConfig | None = None,
         start_segment: int = 0,
     ) -> None:
         cfg = route.config
         self.config: Config = Config(
             image=cfg.image, gist=cfg.gist, teach=cfg.teach, repeat=repeat or cfg.repeat,
             control=control or cfg.control, safety=cfg.safety,
+            relocalize=relocalize or cfg.relocalize,
         ).validate()
         self.route = route
         rcfg, ccfg = self.config.repeat, self.config.control
@@ -270,6 +285,13 @@ class Repeater:
         # Seconds between frames where no stamps say (the taught frame period; 0: unknown).
         self._frame_period = frame_period(route)
         self._blank_maps: GistMaps | None = None
+        #: The whole-route search and the lost state (None: ``relocalize.enabled`` is off or
+        #: the route has no progress belief).
+        self.relocalizer: Relocalizer | None = None
+        if self.config.relocalize.enabled and isinstance(self.localizer, BeliefLocalizer):
+            self.relocalizer = Relocalizer(route, self.windows, self.config.relocalize,
+                                           self.localizer.filter.distance,
+                                           reach=max(rcfg.window_behind, rcfg.window_ahead))
         self.reset(start_segment)
 
     def reset(self, segment: int = 0, *, anywhere: bool = False) -> None:
@@ -278,6 +300,8 @@ class Repeater:
         ``anywhere`` (with a progress belief only, see :attr:`uses_motion` and
         :attr:`estimates_pace`): the robot may be anywhere along the route; the belief starts
         even over the whole route, and the first frames find the place among all segments.
+        With :attr:`relocalizer` the robot starts ``lost``: it stands while the whole-route
+        search finds the place (the belief follows the search's best place meanwhile).
         """
         self.segments = [min(max(0, segment), p.n_segments - 1) for p in self.route.paths]
         self.finished = False
@@ -286,6 +310,47 @@ class Repeater:
         self._integral = 0.0  # the steering's integral term (rad)
         self._last_stamp: float | None = None
         self.localizer.reset(self.segments, anywhere)
+        if self.relocalizer is not None:
+            self.relocalizer.reset(lost=anywhere,
+                                   reason="lost: started anywhere on the route" if anywhere
+                                   else "")
+
+    def relocalize(self) -> bool:
+        """Search the whole route for the robot's place now (the robot stands meanwhile).
+
+        The state becomes ``lost`` until a place stands out, then ``relocalizing`` until the
+        belief agrees, then ``tracking``. Returns False (nothing happens) without
+        :attr:`relocalizer`.
+        """
+        if self.relocalizer is None:
+            return False
+        self.relocalizer.force()
+        return True
+
+    @property
+    def state(self) -> State:
+        """The localization state (``tracking`` without :attr:`relocalizer`)."""
+        return State.TRACKING if self.relocalizer is None else self.relocalizer.state
+
+    def _seed(self, segment: int) -> None:
+        """Seed the belief and the paths at centre-path segment ``segment`` (lost robot)."""
+        belief = self.localizer
+        assert isinstance(belief, BeliefLocalizer)
+        centre = self.route.paths[self.route.n_paths // 2]
+        ends = np.append(centre.start_frames, self.route.n_frames)
+        lo, hi = local_window(centre, segment, 1, 1)
+        belief.seed((int(ends[lo]), int(ends[hi])))
+        first = int(centre.start_frames[segment])
+        self.segments = [int(np.searchsorted(p.start_frames, first, side="right") - 1)
+                         for p in self.route.paths]
+
+    def _belief_window(self, belief: BeliefLocalizer) -> tuple[int, int]:
+        """The local window of centre-path segments around the belief's place."""
+        assert self.relocalizer is not None
+        index, rcfg = self.relocalizer.index, self.config.repeat
+        place = index.segment_of(belief.place)
+        return (max(0, place - rcfg.window_behind),
+                min(index.n_segments, place + rcfg.window_ahead + 1))
 
     def sent(self, linear: float) -> None:
         """Tell the Repeater the forward speed (m/s) actually sent after the last step.
@@ -311,6 +376,12 @@ class Repeater:
             mine.filter.set_state(theirs.filter)
             mine._last_stamp = theirs._last_stamp
             mine.place, mine.approach = theirs.place, theirs.approach
+        if self.relocalizer is not None and other.relocalizer is not None:
+            ours, old = self.relocalizer, other.relocalizer
+            ours.search.acc[:] = old.search.acc
+            ours.search.weight, ours.answer = old.search.weight, old.answer
+            ours.monitor.state, ours.monitor.count = old.monitor.state, old.monitor.count
+            ours.monitor.reason = old.monitor.reason
 
     @property
     def uses_motion(self) -> bool:
@@ -497,6 +568,14 @@ class Repeater:
         ``dt``: seconds since the last frame, for the steering's integral term (0: none).
         """
         rcfg, ccfg = self.config.repeat, self.config.control
+        belief = self.localizer if isinstance(self.localizer, BeliefLocalizer) else None
+        # 0. The whole-route search (lost robot): while lost, the belief follows its best place.
+        reloc = self.relocalizer if not maps.blank else None
+        if reloc is not None:
+            assert belief is not None
+            answer = reloc.observe(maps, belief.last_move)
+            if reloc.state is State.LOST:
+                self._seed(answer.segment)
         before = list(self.segments)
         # 1. The thesis's window search of every path's current keyframe, and their fusion.
         keyframe_searches = self.heading.keyframe_searches(maps, before)
@@ -504,7 +583,6 @@ class Repeater:
         # 2. Localization along the route, each path's view where its window sits. With the
         # progress belief, the taught frames are compared where the route's view at the
         # predicted place appears: the heading against the keyframes either side of it.
-        belief = self.localizer if isinstance(self.localizer, BeliefLocalizer) else None
         pair = None
         if maps.blank:
             locs = [Localization(i, i, np.zeros(1)) for i in before]
@@ -546,8 +624,14 @@ class Repeater:
                 progress=(belief.progress if belief is not None
                           else path.progress(loc.segment)),
             ))
-        # 5. The finish rule, then the command (zero where there is nothing to steer by).
-        if self.finished:
+        # 5. The lost state, the finish rule, then the command (zero where there is nothing to
+        # steer by, or the robot is lost).
+        state, reason = self.state, ""
+        if reloc is not None and belief is not None:
+            place = reloc.index.segment_of(belief.place)
+            decision = reloc.decide(place, self._belief_window(belief))
+            state, reason = decision.state, decision.reason
+        if self.finished or state.stops:
             pass
         elif belief is not None:
             self.finished = belief.at_end(rcfg.finish_distance_m, ccfg.forward_speed)
@@ -560,11 +644,13 @@ class Repeater:
             curvature = float(np.mean([c[r.segment] for c, r in zip(self._curvature, paths,
                                                                      strict=True)]))
         remaining = None if belief is None else belief.remaining_m(ccfg.forward_speed)
-        stop = self.finished or maps.blank
+        stop = self.finished or maps.blank or state.stops
         if not stop and self._last_speed > 0:  # summed while driving only
             self._integral = integrate(self._integral, heading_rad, dt, ccfg)
         command = steer(heading_rad, ccfg, stop=stop, curvature=curvature,
                         remaining_m=remaining, integral_rad=self._integral)
+        if state is State.LOST and not self.finished:
+            command = Command(0.0, self.config.relocalize.search_turn)
         self._last_speed = float(command.linear)
         segs = sorted(r.segment for r in paths)
         result = RepeatResult(
@@ -581,6 +667,8 @@ class Repeater:
             command=command,
             spread_m=None if belief is None else belief.spread_m,
             place=None if belief is None else int(belief.place),
+            state=state.value,
+            state_reason=reason,
         )
         self.frame += 1
         return result

@@ -14,7 +14,11 @@ Modes (parameter ``mode``):
   any command the route is camera-only (frames and stamps) and repeats with the pace belief.
 * ``repeat`` -- loads ``route`` and, for every camera frame, publishes a
   ``geometry_msgs/msg/Twist`` on ``/cmd_vel`` (``linear.x`` = forward speed, ``angular.z`` =
-  steering, positive = left, REP 103) and a status on ``/gisthoming/status``.
+  steering, positive = left, REP 103) and a status on ``/gisthoming/status``. Parameter
+  ``start`` ``anywhere`` starts with no idea where on the route the robot is (it stands until
+  the whole-route search has found the place); ``start_segment`` starts at a given segment.
+  The ``std_srvs/srv/Trigger`` service ``~/relocalize`` forces a whole-route search (the robot
+  stands until the place is found and confirmed, then goes on by itself).
 
 Safety in repeat mode is the robot loop's (:class:`gisthoming.loop.RobotLoop`, the same as the
 command line's and the simulator's): the Twist is zero when the route is finished, when the frame
@@ -44,12 +48,15 @@ Status (``std_msgs/msg/String``, one JSON object per processed frame). Repeat mo
 
     {"mode": "repeat", "frame": 12, "stamp": 1712.5, "action": "drive", "segment": 3,
      "segments": [3, 3, 4], "progress": 0.25, "heading_px": 4.2, "heading_rad": 0.0131,
-     "confidence": 0.83, "spread_m": 0.12, "finished": false, "lost": false, "blank": false,
+     "confidence": 0.83, "spread_m": 0.12, "finished": false, "lost": false,
+     "state": "tracking", "state_reason": null, "blank": false,
      "reason": null, "linear": 0.3, "angular": -0.0131, "processing_ms": 4.1, "dropped": 0,
      "skipped": 0, "skip_reason": null}
 
 ``frame`` counts the frames the route follower processed, ``action`` is the robot loop's
-(drive, finished, unusable, blank, lost), ``reason`` says why a frame is unusable, ``stamp``
+(drive, finished, unusable, blank, lost, relocalizing), ``state`` the localization state
+(:mod:`gisthoming.lost`: tracking, uncertain, lost, relocalizing) with ``state_reason`` its
+evidence, ``reason`` says why a frame is unusable or why the robot is held, ``stamp``
 is the image's header stamp (s), ``segment`` the median of the paths' ``segments``,
 ``spread_m`` the standard deviation of the progress belief in metres (null for a route without
 recorded motion), ``linear``/``angular`` the Twist actually published (zero unless the action
@@ -118,7 +125,7 @@ from gisthoming.teach import Teacher
 STATUS_TOPIC = "/gisthoming/status"
 CMD_VEL_TOPIC = "/cmd_vel"
 _FIXED_AT_START = ("mode", "route", "image_topic", "image_transport", "image_reliability",
-                   "motion_topic")
+                   "motion_topic", "start")
 
 
 def sensor_qos(*, reliable: bool = False) -> QoSProfile:
@@ -233,7 +240,22 @@ class GisthomingNode(Node):
         self.route_path = Path(str(self._param("route"))).expanduser()
 
     def _start_repeat(self, route: Route) -> None:
-        self.repeater = Repeater(route, repeat=self.config.repeat, control=self.config.control)
+        start, segment = str(self._param("start")), self._param("start_segment")
+        if start not in ("start", "anywhere"):
+            raise ConfigError(f"parameter start must be start or anywhere, got {start!r}")
+        fewest = min(route.segments)
+        if isinstance(segment, bool) or not isinstance(segment, int) or not (
+                0 <= segment < fewest):
+            raise ConfigError(f"parameter start_segment must be a segment of the route, 0 to "
+                              f"{fewest - 1}, got {segment!r}")
+        self.repeater = Repeater(route, repeat=self.config.repeat, control=self.config.control,
+                                 relocalize=self.config.relocalize, start_segment=segment)
+        if start == "anywhere":
+            if self.repeater.belief is None:
+                raise ConfigError("parameter start anywhere needs the progress belief "
+                                  "(repeat.progress_belief)")
+            self.repeater.reset(anywhere=True)
+        self.relocalize_srv = self.create_service(Trigger, "~/relocalize", self._on_relocalize)
         self.loop = RobotLoop(self.repeater, self.config.safety,
                               warn=self._warn)
         self.cmd_pub = self.create_publisher(Twist, CMD_VEL_TOPIC, 10)
@@ -323,7 +345,8 @@ class GisthomingNode(Node):
     def _replace_repeater(self, config: Config) -> None:
         old = self.repeater
         assert old is not None
-        new = Repeater(old.route, repeat=config.repeat, control=config.control)
+        new = Repeater(old.route, repeat=config.repeat, control=config.control,
+                       relocalize=config.relocalize)
         new.take_state(old)
         self.repeater, self.config = new, config
         self.loop.repeater, self.loop.safety = new, config.safety
@@ -525,6 +548,20 @@ class GisthomingNode(Node):
         self.get_logger().info(response.message)
         return response
 
+    def _on_relocalize(self, request: Any, response: Any) -> Any:
+        """``~/relocalize``: search the whole route for the robot's place now."""
+        assert self.repeater is not None
+        if not self.repeater.relocalize():
+            response.success = False
+            response.message = ("no whole-route search: relocalize.enabled is false or the "
+                                "route is repeated without the progress belief")
+        else:
+            response.success = True
+            response.message = ("lost: searching the whole route; the robot stands until the "
+                                "place is found and confirmed")
+        self.get_logger().info(f"relocalize: {response.message}")
+        return response
+
     def close(self) -> None:
         """Shutdown duties: a zero Twist (repeat mode) or the final save (teach mode)."""
         if self.repeater is not None:
@@ -570,6 +607,8 @@ def repeat_status(step: LoopStep) -> dict[str, Any]:
         "spread_m": None if result.spread_m is None else round(result.spread_m, 4),
         "finished": result.finished,
         "lost": step.action is Action.LOST,
+        "state": result.state,
+        "state_reason": result.state_reason or None,
         "blank": result.blank,
         "reason": step.reason or None,
         "linear": round(step.command.linear, 6),

@@ -39,6 +39,9 @@ NODE_PARAMETERS: dict[str, tuple[Any, str]] = {
     "motion_topic": ("/cmd_vel", "teach mode: the geometry_msgs/Twist the robot is driven by "
                                  "(teleop); linear.x and angular.z are recorded with each frame "
                                  "as the taught motion ('' = none: a camera-only route)"),
+    "start": ("start", "repeat mode: start (at the route's start, or start_segment) or anywhere "
+                       "(the robot stands until the whole-route search finds its place)"),
+    "start_segment": (0, "repeat mode: the segment the robot starts in (with start 'start')"),
 }  # fmt: skip
 
 

@@ -97,6 +97,19 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--camera-only", action="store_true",
                    help="teach from the frames and their stamps alone (no speeds or turn rates, "
                    "as a camera without odometry): the repeat estimates its pace")
+    s.add_argument("--kidnap", action="store_true",
+                   help="move the robot mid-repeat to another place on the route (seeded, with a "
+                   "lateral and heading offset as at the start): it must notice, stop, find "
+                   "the route again and go on")
+    s.add_argument("--kidnap-at", type=float, default=0.4, metavar="FRACTION",
+                   help="--kidnap when the robot reaches this fraction of the route (default 0.4)")
+    s.add_argument("--kidnap-by", type=float, default=3.0, metavar="M",
+                   help="--kidnap this far along the route (default 3 m)")
+    s.add_argument("--kidnap-direction", choices=("either", "forward", "back"), default="either",
+                   help="--kidnap forward, back, or either (drawn per trial; default)")
+    s.add_argument("--start", choices=("start", "anywhere"), default="start",
+                   help="anywhere: start each trial at a random place along the route, the robot "
+                   "not told where (default: at the route's start)")
     s.add_argument("--width", type=int, default=640, help="camera width in px (default 640)")
     s.add_argument("--height", type=int, default=480, help="camera height in px (default 480)")
     s.add_argument("--hfov", type=float, default=60.0, metavar="DEG",
@@ -119,6 +132,19 @@ def add_subcommand(sub: Any) -> None:
                    "the 'cluster' extra, and gisthoming on the workers)")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     s.set_defaults(func=cmd_simulate)
+
+
+def _lost_line(lost: dict[str, Any]) -> str:
+    """The summary's line on kidnaps, starts anywhere and false alarms."""
+    parts = []
+    if lost.get("kidnap_detected_rate") is not None:
+        parts.append(f"kidnaps detected {lost['kidnap_detected_rate']:.0%}, median "
+                     f"{_number(lost['detect_frames_median'], '.0f')} frames")
+    if lost.get("relocalize_frames_median") is not None or lost.get("relocalized_rate"):
+        parts.append(f"relocalized {lost['relocalized_rate']:.0%}, median "
+                     f"{_number(lost['relocalize_frames_median'], '.0f')} frames")
+    parts.append(f"false lost {lost['false_lost_rate']:.0%} of trials")
+    return "lost robot: " + "; ".join(parts)
 
 
 def check_options(args: argparse.Namespace) -> None:
@@ -146,6 +172,8 @@ def check_options(args: argparse.Namespace) -> None:
         raise GisthomingError(f"--yaw must be in 0..180 degrees, got {args.yaw:g}")
     if not (math.isfinite(args.lateral) and args.lateral >= 0):
         raise GisthomingError(f"--lateral must be a number of metres >= 0, got {args.lateral:g}")
+    if getattr(args, "kidnap", False) and getattr(args, "start", "start") == "anywhere":
+        raise GisthomingError("--kidnap and --start anywhere do not go together")
     if getattr(args, "ending", None) is not None:
         from gisthoming.sim.worlds import check_ending
 
@@ -156,16 +184,19 @@ def trial_config(args: argparse.Namespace) -> Any:
     """The :class:`~gisthoming.sim.runs.TrialConfig` the options describe."""
     from gisthoming.sim.engine import CameraConfig
     from gisthoming.sim.robot import DriveConfig
-    from gisthoming.sim.runs import TrialConfig
+    from gisthoming.sim.runs import Kidnap, TrialConfig
     from gisthoming.sim.scoring import SuccessCriteria
 
     try:
+        kidnap = (Kidnap(args.kidnap_at, args.kidnap_by, args.kidnap_direction)
+                  if getattr(args, "kidnap", False) else None)
         return TrialConfig(
             camera=CameraConfig(width=args.width, height=args.height, hfov_deg=args.hfov),
             drive=DriveConfig(actuation_noise=args.noise, wheel_slip=args.slip),
             lateral_offset_m=args.lateral, heading_offset_deg=args.yaw,
             criteria=SuccessCriteria(args.goal_tolerance, args.path_tolerance),
             record_motion=not getattr(args, "camera_only", False),
+            kidnap=kidnap, start_anywhere=getattr(args, "start", "start") == "anywhere",
         )
     except ValueError as exc:
         raise GisthomingError(str(exc)) from None
@@ -401,6 +432,8 @@ def table(report: Any) -> str:
            f"declared finished at most {s.finish_short_max_m:.2f} m short of the goal, "
            f"{s.early_finishes} more than {EARLY_FINISH_M:g} m short")
     )
+    if (lost := d.get("lost")) is not None:
+        lines.append(_lost_line(lost))
     lines.append(
         f"per frame: render {tt['render_ms']:.1f} ms (teach) / {rt['render_ms']:.1f} ms "
         f"(repeat), gisthoming {tt['gisthoming_ms']:.1f} / {rt['gisthoming_ms']:.1f} ms; "

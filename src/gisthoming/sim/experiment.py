@@ -157,15 +157,59 @@ class Report:
             },
             "settings": self.settings,
         }
+        lost = lost_summary(self.trials)
+        if lost is not None:
+            out["lost"] = lost
+            out.update({k: lost[k] for k in LOST_KEYS})
         if per_trial:
             out["per_trial"] = [
                 {"trial": t.index, "start": {"x": round(t.start.x, 4), "y": round(t.start.y, 4),
                                              "yaw_deg": round(float(np.degrees(t.start.yaw)), 3)},
                  "collisions": t.collisions, "fps": round(t.timing.fps, 2),
-                 "actions": dict(t.actions), **t.score.to_dict()}
+                 "actions": dict(t.actions), **t.score.to_dict(),
+                 **({} if t.relocation is None else {"localization": t.relocation.to_dict()})}
                 for t in self.trials
             ]
         return out
+
+
+#: The lost-robot figures also given at the top level of ``--json``.
+LOST_KEYS = ("kidnap_detected_rate", "detect_frames_median", "relocalize_frames_median",
+             "false_lost_rate")
+
+
+def lost_summary(trials: Sequence[Trial]) -> dict[str, Any] | None:
+    """The lost-robot figures over trials (None: no trial kept a progress belief).
+
+    ``kidnap_detected_rate`` (share of kidnapped trials that went ``lost`` or
+    ``relocalizing`` after the kidnap), ``detect_frames_median``, ``relocalized_rate`` and
+    ``relocalize_frames_median`` (kidnapped or started anywhere: frames until the belief was
+    within 1 m of the truth for good), ``false_lost_rate`` (share of trials held lost while
+    their belief was right). Medians over the trials that have the figure; None where none.
+    """
+    relocs = [t.relocation for t in trials if t.relocation is not None]
+    if not relocs:
+        return None
+    kidnapped = [r for r in relocs if r.kidnapped_at is not None]
+    anywhere = bool(trials) and any(r.kidnapped_at is None and r.relocalize_frames is not None
+                                    for r in relocs)
+    searched = kidnapped or ([r for r in relocs] if anywhere else [])
+
+    def median(values: list[int]) -> float | None:
+        return float(np.median(values)) if values else None
+
+    detected = [r.detect_frames for r in kidnapped if r.detect_frames is not None]
+    found = [r.relocalize_frames for r in searched if r.relocalize_frames is not None]
+    return {
+        "kidnap_detected_rate": (round(len(detected) / len(kidnapped), 4) if kidnapped
+                                 else None),
+        "detect_frames_median": median(detected),
+        "relocalized_rate": round(len(found) / len(searched), 4) if searched else None,
+        "relocalize_frames_median": median(found),
+        "false_lost_rate": round(sum(r.false_lost for r in relocs) / len(relocs), 4),
+        "states": {k: sum(r.states.get(k, 0) for r in relocs)
+                   for k in ("tracking", "uncertain", "lost", "relocalizing")},
+    }
 
 
 def _timing_dict(t: Timing) -> dict[str, Any]:

@@ -13,6 +13,13 @@ stopped as lost stands until then).
 
 Every trial is seeded: the start offsets, the actuation noise and the wheel slip come from
 ``numpy.random.default_rng((seed, trial))``, so a run is repeatable.
+
+A lost robot (:mod:`gisthoming.lost`) is tried two ways: ``TrialConfig.kidnap`` moves the robot
+mid-repeat to another place on the route (:class:`Kidnap`), and ``TrialConfig.start_anywhere``
+starts each trial at a random place along the route with the Repeater told it may be anywhere.
+:class:`Relocation` scores both from ground truth: when the lost state came, when the belief was
+back within :data:`LOCALIZED_M` of the truth for good, and whether the robot was ever held as
+lost while its belief was right.
 """
 
 from __future__ import annotations
@@ -40,6 +47,41 @@ from gisthoming.sim.scoring import Polyline, SuccessCriteria, TrialScore, score_
 from gisthoming.teach import Teacher
 
 FloatArray = NDArray[np.float64]
+
+#: A belief within this distance of the truth (along the route) counts as localized.
+LOCALIZED_M = 1.0
+
+#: ``start_anywhere`` starts between these fractions of the route's length.
+ANYWHERE_RANGE = (0.05, 0.8)
+
+
+@dataclass(frozen=True)
+class Kidnap:
+    """Move the robot to another place on the route in the middle of a repeat.
+
+    Attributes
+    ----------
+    at_fraction : float
+        The robot is moved when it first reaches this fraction of the route's length (0..1).
+    by_m : float
+        How far along the route it is moved (> 0).
+    direction : str
+        ``forward``, ``back`` or ``either`` (drawn per trial). A move that would leave the
+        route goes the other way (and is clipped to the route).
+    """
+
+    at_fraction: float = 0.4
+    by_m: float = 3.0
+    direction: str = "either"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.at_fraction) and 0 < self.at_fraction < 1):
+            raise ValueError(f"kidnap at_fraction must be in (0, 1), got {self.at_fraction!r}")
+        if not (math.isfinite(self.by_m) and self.by_m > 0):
+            raise ValueError(f"kidnap by_m must be > 0 metres, got {self.by_m!r}")
+        if self.direction not in ("forward", "back", "either"):
+            raise ValueError(f"kidnap direction must be forward, back or either, got "
+                             f"{self.direction!r}")
 
 
 @dataclass(frozen=True)
@@ -70,6 +112,11 @@ class TrialConfig:
         (:func:`~gisthoming.sim.engine.band_rows`; the frame is black elsewhere), in less
         time. The observers of a watched trial (video, live view) are shown whole frames
         (:class:`WholeFrames`).
+    kidnap : Kidnap or None
+        Move the robot mid-repeat (with a lateral and heading offset drawn as at the start).
+    start_anywhere : bool
+        Start each trial at a random place along the route (:data:`ANYWHERE_RANGE`, with
+        the start offsets), the Repeater told it may be anywhere.
     """
 
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -82,6 +129,8 @@ class TrialConfig:
     abort_factor: float = 2.0
     record_motion: bool = True
     render_band: bool = True
+    kidnap: Kidnap | None = None
+    start_anywhere: bool = False
 
     def __post_init__(self) -> None:
         for name in ("teach_speed", "timeout_factor", "abort_factor"):
@@ -92,6 +141,8 @@ class TrialConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be >= 0, got {v!r}")
+        if self.kidnap is not None and self.start_anywhere:
+            raise ValueError("a trial either starts anywhere or is kidnapped, not both")
 
 
 @dataclass
@@ -147,6 +198,85 @@ class TeachRun:
         return Polyline(self.trajectory).length
 
 
+@dataclass(frozen=True)
+class Relocation:
+    """How a trial's localization went, from ground truth (:mod:`gisthoming.lost`).
+
+    Attributes
+    ----------
+    kidnapped_at : int or None
+        The frame at which the robot was moved (None: no kidnap).
+    kidnap_m : float or None
+        How far along the route it was moved (negative: back).
+    detect_frames : int or None
+        Frames from the kidnap to the first ``lost`` or ``relocalizing`` state (None: never,
+        or no kidnap).
+    relocalize_frames : int or None
+        Frames from the kidnap (or the start, with ``start_anywhere``) until the belief was
+        within :data:`LOCALIZED_M` of the truth and stayed there to the end (None: never).
+    false_lost : bool
+        The robot became ``lost`` or ``relocalizing`` at a frame where its belief had been
+        within :data:`LOCALIZED_M` of the truth at the frame before (a false alarm; not
+        counted: the start of a repeat started anywhere, and the detection of a kidnap).
+    states : dict of str to int
+        Frames per localization state.
+    """
+
+    kidnapped_at: int | None
+    kidnap_m: float | None
+    detect_frames: int | None
+    relocalize_frames: int | None
+    false_lost: bool
+    states: dict[str, int]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        out = dataclasses.asdict(self)
+        if self.kidnap_m is not None:
+            out["kidnap_m"] = round(self.kidnap_m, 4)
+        return out
+
+
+def relocation(truth_m: Sequence[float], believed_m: Sequence[float | None],
+               states: Sequence[str], kidnapped_at: int | None, kidnap_m: float | None,
+               anywhere: bool) -> Relocation:
+    """Score a trial's localization (see :class:`Relocation`).
+
+    Parameters
+    ----------
+    truth_m, believed_m : sequences of float, length n
+        The true and the believed place along the taught path per frame, metres (None where
+        the Repeater has no belief).
+    states : sequence of str, length n
+        The localization state per frame.
+    """
+    n = len(states)
+    err = np.array([math.inf if b is None else abs(b - t)
+                    for t, b in zip(truth_m, believed_m, strict=True)])
+    ok = err <= LOCALIZED_M
+    origin = kidnapped_at if kidnapped_at is not None else (0 if anywhere else None)
+    held = ("lost", "relocalizing")
+    detect = None
+    if kidnapped_at is not None:
+        found = [k for k in range(kidnapped_at, n) if states[k] in held]
+        detect = found[0] - kidnapped_at if found else None
+    recovered = None
+    if origin is not None:
+        bad = np.flatnonzero(~ok[origin:])
+        first_good = origin if bad.size == 0 else origin + int(bad[-1]) + 1
+        recovered = first_good - origin if first_good < n else None
+    # False alarms: the robot became lost while its belief was right (at the frame before),
+    # except at a start anywhere and at the first time after a kidnap.
+    entries = [k for k in range(1, n) if states[k] in held and states[k - 1] not in held]
+    if kidnapped_at is not None and detect is not None:
+        entries = [k for k in entries if k != kidnapped_at + detect]
+    alarms = [k for k in entries if ok[k - 1]]
+    counts: dict[str, int] = {}
+    for st in states:
+        counts[st] = counts.get(st, 0) + 1
+    return Relocation(kidnapped_at, kidnap_m, detect, recovered, bool(alarms), counts)
+
+
 @dataclass
 class Trial:
     """One repeat: its score, ground-truth trajectory and per-frame answers.
@@ -167,6 +297,8 @@ class Trial:
     timing : Timing
     actions : dict of str to int
         Frames per robot-loop action (``drive``, ``lost``, ``finished``, ...).
+    relocation : Relocation or None
+        The localization's score (None for a Repeater without a progress belief).
     """
 
     index: int
@@ -178,6 +310,7 @@ class Trial:
     collisions: int
     timing: Timing
     actions: dict[str, int] = field(default_factory=dict)
+    relocation: Relocation | None = None
 
 
 class WholeFrames:
@@ -319,12 +452,27 @@ def repeat_trial(
     """
     tc = trial or TrialConfig()
     rng = np.random.default_rng((seed, index + 1))
+    path = Polyline(taught.trajectory)
     lateral = float(rng.uniform(-tc.lateral_offset_m, tc.lateral_offset_m))
     yaw = math.radians(float(rng.uniform(-tc.heading_offset_deg, tc.heading_offset_deg)))
-    start = offset_pose(Pose(*taught.trajectory[0]), lateral, yaw)
+    # A separate stream for the lost-robot draws, so that the other draws stay the same.
+    lost_rng = np.random.default_rng((seed, index + 1, 1))
+    origin = Pose(*taught.trajectory[0])
+    if tc.start_anywhere:
+        origin = pose_at(taught.trajectory, path.arc,
+                         float(lost_rng.uniform(*ANYWHERE_RANGE)) * path.length)
+    start = offset_pose(origin, lateral, yaw)
     drive = DiffDrive(start, tc.drive, rng)
-    loop = RobotLoop(Repeater(taught.route, repeat=repeat), safety, observers=observers)
-    path = Polyline(taught.trajectory)
+    repeater = Repeater(taught.route, repeat=repeat)
+    if tc.start_anywhere:
+        repeater.reset(anywhere=True)
+    loop = RobotLoop(repeater, safety, observers=observers)
+    kidnap = tc.kidnap
+    kidnapped_at: int | None = None
+    kidnap_m: float | None = None
+    truth_m: list[float] = []
+    believed_m: list[float | None] = []
+    states: list[str] = []
     dt = 1.0 / tc.camera.rate_hz
     limit = int(tc.timeout_factor * len(taught.trajectory)) + 100
     abort_m = tc.abort_factor * tc.criteria.path_tolerance_m
@@ -334,6 +482,12 @@ def repeat_trial(
     t_start = time.perf_counter()
     try:
         for k in range(limit):
+            if kidnap is not None and kidnapped_at is None:
+                along = float(path.project([[drive.pose.x, drive.pose.y]])[1][0])
+                if along >= kidnap.at_fraction * path.length:
+                    kidnap_m, moved = kidnap_pose(kidnap, path, taught.trajectory, along,
+                                                  tc, lost_rng)
+                    drive.pose, kidnapped_at = moved, k
             pose = drive.pose
             image, hit = _look(sim, pose, timing)
             collisions += hit
@@ -346,12 +500,17 @@ def repeat_trial(
             poses.append(pose.as_array())
             segments.append(step.result.segment)
             heading.append(step.result.heading_px)
+            truth_m.append(float(path.project([[pose.x, pose.y]])[1][0]))
+            place = step.result.place
+            believed_m.append(None if place is None else float(path.arc[place]))
+            states.append(step.result.state)
             if progress is not None:
                 progress.update(1)
             if step.action is Action.FINISHED:
                 stopped, finished_at = "finished", len(poses) - 1
                 break
-            if float(path.project([[pose.x, pose.y]])[0][0]) > abort_m:
+            if float(path.project([[pose.x, pose.y]])[0][0]) > abort_m and (
+                    kidnapped_at is None or k > kidnapped_at):
                 stopped = "left the route"
                 break
             drive.step(step.command, dt)
@@ -366,9 +525,45 @@ def repeat_trial(
         segments=int(np.median(taught.route.segments)),
         stopped_because=None if stopped == "finished" else stopped, finished_at=finished_at,
     )
+    reloc = None
+    if repeater.belief is not None:
+        reloc = relocation(truth_m, believed_m, states, kidnapped_at, kidnap_m,
+                           tc.start_anywhere)
     return Trial(index, start, score, traj, np.asarray(segments, dtype=np.int64),
                  np.asarray(heading), collisions, timing,
-                 {k: v for k, v in loop.summary.actions.items() if v})
+                 {k: v for k, v in loop.summary.actions.items() if v}, reloc)
+
+
+def pose_at(trajectory: FloatArray, arc: FloatArray, along: float) -> Pose:
+    """The taught pose ``along`` metres along the taught path (interpolated; clipped).
+
+    ``trajectory`` shape (n, 3), ``arc`` shape (n,) its arc length at each pose.
+    """
+    along = min(max(0.0, along), float(arc[-1]))
+    k = int(np.clip(np.searchsorted(arc, along, side="right") - 1, 0, len(arc) - 2))
+    span = float(arc[k + 1] - arc[k])
+    u = 0.0 if span <= 0 else (along - float(arc[k])) / span
+    a, b = trajectory[k], trajectory[k + 1]
+    yaw = float(a[2]) + u * math.remainder(float(b[2]) - float(a[2]), 2 * math.pi)
+    return Pose(float(a[0] + u * (b[0] - a[0])), float(a[1] + u * (b[1] - a[1])), yaw)
+
+
+def kidnap_pose(kidnap: Kidnap, path: Polyline, trajectory: FloatArray, along: float,
+                trial: TrialConfig, rng: np.random.Generator) -> tuple[float, Pose]:
+    """Where a kidnapped robot is put: (metres moved along the route, the pose).
+
+    ``kidnap.by_m`` forward or back from ``along`` (``either``: drawn), the other way where
+    the route ends first, with a lateral and heading offset drawn as at a trial's start.
+    """
+    sign = {"forward": 1.0, "back": -1.0}.get(kidnap.direction,
+                                              1.0 if rng.uniform() < 0.5 else -1.0)
+    target = along + sign * kidnap.by_m
+    if not 0.0 <= target <= 0.9 * path.length:
+        target = along - sign * kidnap.by_m
+    target = min(max(0.0, target), 0.9 * path.length)
+    lateral = float(rng.uniform(-trial.lateral_offset_m, trial.lateral_offset_m))
+    yaw = math.radians(float(rng.uniform(-trial.heading_offset_deg, trial.heading_offset_deg)))
+    return target - along, offset_pose(pose_at(trajectory, path.arc, target), lateral, yaw)
 
 
 def route_bytes(route: Route) -> int:

@@ -1,0 +1,193 @@
+"""The lost robot: the whole-route index, the sequence search, the states, the Repeater's use."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gisthoming.config import Config, RelocalizeConfig, SafetyConfig
+from gisthoming.loop import Action, RobotLoop
+from gisthoming.lost import LostMonitor, State
+from gisthoming.relocalize import RouteIndex, SearchAnswer, SequenceSearch
+from gisthoming.repeat import Repeater
+from gisthoming.route import Route
+from gisthoming.synthetic import SyntheticRun
+from gisthoming.teach import Teacher
+
+CFG = RelocalizeConfig(margin=0.1, lost_frames=3, confirm_frames=2)
+
+
+@pytest.fixture(scope="module")
+def moving_route(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> Route:
+    teacher = Teacher()
+    for k, image in enumerate(synthetic_runs[0].frames):
+        teacher.add(image, timestamp=0.1 * k, forward_speed=0.5, turn_rate=0.0)
+    return teacher.finish()
+
+
+def answer(segment: int, score: float = 0.9, margin: float = 0.3) -> SearchAnswer:
+    return SearchAnswer(segment, score, margin)
+
+
+# --- the state machine, on hand-made evidence --------------------------------------------------
+
+def test_a_place_elsewhere_must_win_lost_frames_in_a_row() -> None:
+    mon = LostMonitor(CFG)
+    # The best place lies in the belief's window: tracking, whatever its score.
+    assert mon.update(answer(5), (3, 9), at_place=0.2).state is State.TRACKING
+    # Outside, and better than the belief's place by more than the margin: uncertain...
+    d = mon.update(answer(20), (3, 9), at_place=0.5)
+    assert d.state is State.UNCERTAIN and d.changed and "segment 20" in d.reason
+    assert mon.update(answer(20), (3, 9), at_place=0.5).state is State.UNCERTAIN
+    # ... one frame that agrees with the belief again starts the count over.
+    assert mon.update(answer(6), (3, 9), at_place=0.9).state is State.TRACKING
+    for _ in range(CFG.lost_frames - 1):
+        assert mon.update(answer(20), (3, 9), at_place=0.5).state is State.UNCERTAIN
+    d = mon.update(answer(20), (3, 9), at_place=0.5)
+    assert d.state is State.LOST and d.reason.startswith("lost")
+
+
+def test_a_small_lead_or_an_aliased_place_does_not_count() -> None:
+    mon = LostMonitor(CFG)
+    for _ in range(10):  # better than the belief's place, but by less than the margin
+        assert mon.update(answer(20, 0.9), (3, 9), at_place=0.85).state is State.TRACKING
+    for _ in range(10):  # far better, but the rest of the route fits nearly as well
+        assert mon.update(answer(20, 0.9, margin=0.05), (3, 9),
+                          at_place=0.2).state is State.TRACKING
+
+
+def test_lost_until_a_place_stands_out_then_confirmed_by_the_belief() -> None:
+    mon = LostMonitor(CFG)
+    mon.reset(lost=True, reason="lost: started anywhere")
+    d = mon.update(answer(12, margin=0.05), (0, 40), at_place=0.0)
+    assert d.state is State.LOST and "no place" in d.reason
+    d = mon.update(answer(12, margin=0.3), (0, 40), at_place=0.0)
+    assert d.state is State.RELOCALIZING and d.changed
+    # The belief, seeded there, must agree for confirm_frames frames.
+    assert mon.update(answer(12), (10, 17), 0.9).state is State.RELOCALIZING
+    d = mon.update(answer(13), (10, 17), 0.9)
+    assert d.state is State.TRACKING and "relocalized" in d.reason
+
+
+def test_relocalizing_falls_back_to_lost_when_the_search_moves_away() -> None:
+    mon = LostMonitor(CFG)
+    mon.reset(lost=True)
+    assert mon.update(answer(12), (0, 40), 0.0).state is State.RELOCALIZING
+    d = mon.update(answer(30), (10, 17), 0.9)
+    assert d.state is State.LOST and "did not confirm" in d.reason
+
+
+# --- the sequence search ---------------------------------------------------------------------
+
+def test_the_sequence_settles_where_single_views_alias() -> None:
+    """Every frame fits its true segment and one decoy equally well; only the sequence of
+    places, moving as the robot drives, tells them apart."""
+    rng = np.random.default_rng(0)
+    search = SequenceSearch(np.full(40, 1.0), memory=8)
+    true, decoys, got = 10.0, [], []
+    for _ in range(24):
+        fit = rng.normal(0.0, 0.05, 40)
+        decoy = int(rng.integers(0, 40))
+        fit[int(true)] = fit[decoy] = 1.0
+        decoys.append(decoy)
+        got.append(search.update(fit, travelled=0.5).segment)
+        true += 0.5
+    assert got[-1] == int(true - 0.5)
+    assert all(abs(g - (10 + 0.5 * k)) <= 1 for k, g in enumerate(got) if k >= 6)
+
+
+def test_repeating_one_view_does_not_make_the_search_surer() -> None:
+    search = SequenceSearch(np.full(10, 1.0), memory=5)
+    fit = np.linspace(0.0, 1.0, 10)
+    first = search.update(fit, 0.0)
+    for _ in range(30):
+        last = search.update(fit, 0.0)
+    assert last.segment == first.segment == 9
+    assert last.score == pytest.approx(first.score, abs=1e-9)  # a weighted mean, not a sum
+
+
+def test_the_index_finds_a_taught_view_and_is_calibrated(moving_route: Route) -> None:
+    index = RouteIndex.of_route(moving_route, 32)
+    centre = moving_route.paths[1]
+    hits = 0
+    for s in range(index.n_segments):
+        views = [np.asarray(p.keyframes[np.searchsorted(p.start_frames, centre.start_frames[s],
+                                                        side="right") - 1])[None, :]
+                 for p in moving_route.paths]
+        fit = index.fit(views)
+        hits += int(np.argmax(fit)) == s
+    assert hits >= index.n_segments - 1
+    assert index.scale > 0 and index.rows.shape == (3, index.n_segments, index.dims)
+
+
+# --- in the Repeater and the robot loop --------------------------------------------------------
+
+def test_start_anywhere_stands_still_until_the_place_is_found(
+        moving_route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
+    frames = synthetic_runs[1].frames
+    rep = Repeater(moving_route)
+    rep.reset(anywhere=True)
+    start = 30
+    states, places = [], []
+    for k, image in enumerate(frames[start:start + 20]):
+        res = rep.step(image, stamp=0.1 * k)
+        states.append(res.state)
+        places.append(res.place)
+        if res.state in ("lost", "relocalizing"):
+            assert res.command.linear == 0.0 and res.command.angular == 0.0
+    assert states[0] in ("lost", "relocalizing")
+    assert "tracking" in states
+    found = states.index("tracking")
+    assert found <= 10
+    # The repeat run's frame q shows about the teach run's frame q (same speed, same start).
+    assert places[found] is not None and abs(places[found] - (start + found)) <= 6
+
+
+def test_a_kidnapped_repeater_notices_and_finds_the_route_again(
+        moving_route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
+    frames = synthetic_runs[1].frames
+    rep = Repeater(moving_route)
+    seen = []
+    order = list(range(0, 20)) + list(range(45, len(frames)))
+    for k, q in enumerate(order):
+        res = rep.step(frames[q], stamp=0.1 * k)
+        seen.append((q, res.state, res.place))
+    before = [s for q, s, _ in seen[:20]]
+    assert set(before) <= {"tracking", "uncertain"}  # no false alarm before the kidnap
+    after = [s for _, s, _ in seen[20:]]
+    assert "lost" in after or "relocalizing" in after
+    q, state, place = seen[-1]
+    assert state == "tracking" and place is not None and abs(place - q) <= 6
+
+
+def test_the_thesis_has_no_lost_state(moving_route: Route) -> None:
+    thesis = Config().thesis()
+    rep = Repeater(moving_route, repeat=thesis.repeat, relocalize=thesis.relocalize)
+    assert rep.relocalizer is None and rep.state is State.TRACKING
+    assert rep.relocalize() is False
+    off = Repeater(moving_route, relocalize=RelocalizeConfig(enabled=False))
+    assert off.relocalizer is None
+
+
+def test_the_loop_holds_a_lost_robot_or_turns_it_on_the_spot(
+        moving_route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
+    frame = synthetic_runs[1].frames[10]
+    for turn in (0.0, 0.3):
+        rep = Repeater(moving_route, relocalize=RelocalizeConfig(search_turn=turn))
+        assert rep.relocalize() is True
+        step = RobotLoop(rep, SafetyConfig(min_confidence=0.0)).step(frame, stamp=0.0)
+        assert step.action in (Action.LOST, Action.RELOCALIZING)
+        assert step.reason and step.command.linear == 0.0
+        if step.action is Action.LOST:
+            assert step.command.angular == pytest.approx(turn)
+        else:
+            assert step.command.angular == 0.0
+
+
+def test_relocalize_settings_are_checked() -> None:
+    from gisthoming.errors import ConfigError
+
+    for key, bad in (("relocalize.margin", 0.0), ("relocalize.memory_frames", 0.5),
+                     ("relocalize.lost_frames", 0), ("relocalize.search_turn", -1.0)):
+        with pytest.raises(ConfigError, match=key):
+            Config().replace(**{key: bad})

@@ -397,16 +397,17 @@ def test_corridor_tracking_beats_keyframe_global(
     assert rc == 0
     m = summary["methods"]
     assert summary["dataset"]["n_reference"] == 111 and summary["dataset"]["n_query"] == 111
-    # By the views alone, with the pace belief: measured 1.000 tracking and 0.865 global,
-    # against 0.739 and 0.342 frame by frame (eigensegment-k2) and 0.396 for thumbnails.
+    # By the views alone, with the pace belief: measured 1.000 tracking and 0.973 global (the
+    # whole-route search places the start; 0.865 without it), against 0.757 and 0.342 frame by
+    # frame (eigensegment-k2) and 0.396 for thumbnails.
     g, f = m["gisthoming"], m["eigensegment-k2"]
-    assert g["recall_at_1_tracking"] >= 0.98
+    assert g["recall_at_1_tracking"] >= 0.98 and g["recall_at_1_global"] >= 0.89
     assert g["recall_at_1_global"] > f["recall_at_1_global"] + 0.4
     assert g["recall_at_1_global"] > m["thumbnail-sad"]["recall_at_1_global"] + 0.4
     assert f["recall_at_1_tracking"] > m["keyframe"]["recall_at_1_global"]
-    # Global with the distance driven: the belief starts spread over the whole route, so the
-    # views must find the place (dead reckoning alone, knowing no start, is at chance); then
-    # the distance keeps it. Measured 0.865 against 0.342 single-frame and 0.045 blind.
+    # Global with the distance driven: the robot starts lost, so the views must find the
+    # place (dead reckoning alone, knowing no start, is at chance); then the distance keeps
+    # it. Measured 0.973 against 0.342 single-frame and 0.045 blind.
     cs, dr = m["gisthoming-constant-speed"], m["dead-reckoning"]
     assert cs["recall_at_1_global"] > f["recall_at_1_global"] + 0.3
     assert dr["recall_at_1_global"] < 0.1 and dr["recall_at_1_tracking"] == 1.0
@@ -435,3 +436,26 @@ def test_frames_of_a_folder_are_read_when_used_and_checked_when_listed(tmp_path:
     (folder / "f1.png").write_bytes(b"not a png")
     with pytest.raises(SourceError, match=r"reference: .*f1\.png"):
         load_frames(folder, "reference")
+
+
+def test_corridor_jumps_are_detected_and_recovered(
+    shared_dir: Callable[..., Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The query run spliced with 5 seeded jumps: gisthoming's lost state notices every one
+    and its answers are right again before the next (measured: detected after a median of 3
+    frames, recovered after 15; keyframes and thumbnails recover from 1 and 2 of the 5)."""
+    ref = shared_dir("datasets", "corridor", "ref")
+    query = shared_dir("datasets", "corridor", "query")
+    gt = shared_dir("datasets", "corridor", "ground_truth.csv")
+    rc = main(["localization", "--reference", str(ref), "--query", str(query),
+               "--ground-truth", str(gt), "--jumps", "5", "--json", "-q",
+               "--method", "gisthoming,keyframe,thumbnail-sad"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    g = out["jumps"]["gisthoming"]
+    assert g["jumps"] == 5 and g["detected"] == 5 and g["recovered"] == 5
+    assert g["recall_at_1_after_recovery"] >= 0.95
+    for other in ("keyframe", "thumbnail-sad"):
+        assert out["jumps"][other]["recovered"] < 5 and "detected" not in out["jumps"][other]
+    moved = out["settings"]["jumps"]["moved_frames"]
+    assert len(moved) == 5 and min(abs(v) for v in moved) >= 15

@@ -79,6 +79,7 @@ LAYERS: dict[str, int] = {
     "evaluation": TOOLS,
     "evaluation.metrics": TOOLS,
     "evaluation.groundtruth": TOOLS,
+    "evaluation.jumps": TOOLS,
     "evaluation.baselines": TOOLS,
     "evaluation.localization": TOOLS,
     "evaluation.heading": TOOLS,

@@ -528,6 +528,24 @@ def test_bad_parameters_are_refused(ros_env: int, tmp_path: Path, params: dict[s
         context.try_shutdown()
 
 
+@pytest.mark.parametrize(("params", "match"), [
+    ({"start": "middle"}, "start must be start or anywhere"),
+    ({"start_segment": 10_000}, "start_segment must be a segment of the route"),
+    ({"start_segment": -1}, "start_segment must be a segment of the route"),
+])  # fmt: skip
+def test_bad_start_parameters_are_refused(ros_env: int, route_file: Path,
+                                          params: dict[str, Any], match: str) -> None:
+    params = repeat_params(route_file, **params)
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_env, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        with pytest.raises(ConfigError, match=match):
+            GisthomingNode(context=context,
+                           parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    finally:
+        context.try_shutdown()
+
+
 # --- teach mode ------------------------------------------------------------------------------
 
 
@@ -629,6 +647,10 @@ def test_subcommand_parses_ros_args() -> None:
         "mode": "teach", "route": "r.route", "image_transport": "compressed"}
     args = parser.parse_args(["ros2", "repeat", "r.route", "--gain", "0.5"])
     assert ros2_cli.parameter_values(args)["control.gain"] == 0.5
+    args = parser.parse_args(["ros2", "repeat", "r.route", "--start", "anywhere"])
+    assert ros2_cli.parameter_values(args)["start"] == "anywhere"
+    args = parser.parse_args(["ros2", "repeat", "r.route", "--start-segment", "3"])
+    assert ros2_cli.parameter_values(args)["start_segment"] == 3
 
 
 def test_cli_user_errors_are_one_line(ros_env: int, tmp_path: Path,

@@ -19,8 +19,8 @@ state             when                                                        th
                   anywhere, or a relocalization was asked for), and no place   on the spot at
                   on the route stands out by the margin yet                    ``search_turn``)
 ``relocalizing``  a place stands out: the belief is seeded there and must     stops
-                  agree with the search for ``relocalize.confirm_frames``
-                  frames in a row; then ``tracking``
+                  agree with the search, while the place still stands out,
+                  for ``relocalize.confirm_frames`` frames; then ``tracking``
 ================  ==========================================================  ===============
 
 The search's score is a weighted mean of the recent views' fit
@@ -138,7 +138,11 @@ class LostMonitor:
             else:
                 self.state, self.count, self.reason = State.TRACKING, 0, ""
         elif before is State.RELOCALIZING:
-            if inside:
+            if inside and answer.margin < cfg.margin:
+                # The search agrees but no longer stands out (the views say little): wait.
+                self.reason = (f"relocalizing at segment {answer.segment}: waiting for the views "
+                               f"(margin {answer.margin:.2f} < {cfg.margin:g})")
+            elif inside:
                 self.count += 1
                 self.reason = (f"relocalizing at segment {answer.segment}: the belief agrees "
                                f"(frame {self.count} of {cfg.confirm_frames})")

@@ -574,6 +574,8 @@ class Repeater:
         if reloc is not None:
             assert belief is not None
             answer = reloc.observe(maps, belief.last_move)
+            # While lost, the belief goes where the search's best place is (its own evidence
+            # is what failed); it places the robot within that place.
             if reloc.state is State.LOST:
                 self._seed(answer.segment)
         before = list(self.segments)

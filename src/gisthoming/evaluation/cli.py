@@ -71,6 +71,12 @@ def add_subcommand(subparsers: Any) -> argparse.ArgumentParser:
     loc.add_argument("--method", action="append", metavar="NAME",
                      help="run and report only this method (repeat the option or separate "
                      "names by commas; default: every method)")
+    loc.add_argument("--jumps", type=int, metavar="N",
+                     help="splice the query run with N seeded jumps (forward and back) and "
+                     "report, per tracking method, the frames to detect (gisthoming's lost "
+                     "state) and to recover each jump")
+    loc.add_argument("--seed", type=int, default=0,
+                     help="seed of the --jumps (default 0)")
     loc.add_argument("--json", action="store_true",
                      help='print {"dataset", "settings", "methods"} as JSON instead of a table')
     loc.add_argument("--plot", metavar="FILE.png",
@@ -108,19 +114,49 @@ def cmd_localization(args: argparse.Namespace) -> int:
         gt = same_index_ground_truth(len(query), len(reference), args.tolerance or 0)
     else:
         gt = load_ground_truth(args.ground_truth, len(query), len(reference))
+    cut = None
+    if args.jumps is not None:
+        from gisthoming.evaluation.jumps import Reordered, splice, spliced_ground_truth
+        from gisthoming.evaluation.localization import Frames
+
+        cut = splice(len(query), args.jumps, args.seed)
+        query = Frames(Reordered(query.images, cut.order),
+                       [query.names[int(k)] for k in cut.order],
+                       f"{query.description}, spliced with {args.jumps} jumps (seed "
+                       f"{args.seed})")
+        gt = spliced_ground_truth(gt, cut)
     show = not args.quiet and sys.stderr.isatty()
     result = evaluate_localization(reference, query, gt, threshold_rad=args.threshold,
                                    config=base, methods=methods, progress=show)
+    jumps = None
+    if cut is not None:
+        from gisthoming.evaluation.jumps import jump_figures
+
+        jumps = {name: jump_figures(m.tracking_answers, result.ground_truth, cut,
+                                    m.tracking_states)
+                 for name, m in result.methods.items() if name != "dead-reckoning"}
+        result.settings["jumps"] = {"seed": args.seed, "at": cut.jumps.tolist(),
+                                    "moved_frames": cut.moved(), "order": cut.order.tolist()}
     if output is not None:
-        write_json_atomic(output, result.to_output())
+        record = result.to_output()
+        if jumps is not None:
+            record["jumps"] = jumps
+        write_json_atomic(output, record)
     if plot is not None:
         from gisthoming.evaluation.plots import plot_localization
 
         plot_localization(result, plot)
     if args.json:
-        print(json.dumps(result.to_json(), indent=2))
+        record = result.to_json()
+        if jumps is not None:
+            record["jumps"] = jumps
+        print(json.dumps(record, indent=2))
     else:
         print(result.table())
+        if jumps is not None and cut is not None:
+            from gisthoming.evaluation.jumps import jump_table
+
+            print(jump_table(jumps, cut))
         for what, path in (("results", output), ("figure", plot)):
             if path is not None:
                 print(f"wrote {what} {path}")

@@ -198,6 +198,9 @@ class MethodResult:
         methods).
     median_segment_frames : float
         Median segment length in reference frames (1 for frame-based methods).
+    tracking_states : list of str or None
+        The localization state at every query frame in tracking (``gisthoming``, whose
+        Repeater keeps one, :mod:`gisthoming.lost`); None for the others.
     """
 
     name: str
@@ -205,6 +208,7 @@ class MethodResult:
     tracking_answers: IntArray
     segments: int
     median_segment_frames: float
+    tracking_states: list[str] | None = None
 
     def summary(self, gt: GroundTruth) -> dict[str, float | int]:
         """The metrics over the scored queries of ``gt`` (keys :data:`SUMMARY_KEYS`)."""
@@ -524,6 +528,7 @@ def evaluate_localization(
     similarity = np.full((n_query, n_ref), np.nan, dtype=np.float32)
     curve_query = int(gt.query[len(gt) // 2])
     curves: SegmentCurves | None = None
+    gm_states: list[str] = []
 
     from tqdm import tqdm
 
@@ -559,6 +564,8 @@ def evaluate_localization(
         for run, rep, answers, travelled in belief_runs:
             res = rep.step_maps(maps, crop, image_width=int(image.shape[1]),
                                 travelled=0.0 if qi == 0 else travelled)
+            if rep is gm_run.repeater:
+                gm_states.append(res.state)
             if res.place is not None:  # the belief's taught frame
                 answers.append([int(run.used[res.place])] * len(res.paths))
             else:
@@ -595,6 +602,7 @@ def evaluate_localization(
             lower_median(np.asarray(run.tracking_answers).T),
             n_seg,
             med,
+            gm_states if run is gm_run else None,
         )
     n_seg, med = segment_stats([p.frame_counts for p in paths])
     results["keyframe"] = MethodResult(

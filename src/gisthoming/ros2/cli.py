@@ -57,6 +57,11 @@ def _repeat_arguments(p: argparse.ArgumentParser) -> None:
                    help="steering gain in 1/s (control.gain, default 1.0)")
     p.add_argument("--speed", type=float,
                    help="forward speed in m/s (control.forward_speed, default 0.3)")
+    p.add_argument("--start", choices=("start", "anywhere"),
+                   help="anywhere: the robot may be anywhere along the route; it stands until "
+                   "the whole-route search finds its place (default: the route's start)")
+    p.add_argument("--start-segment", type=int, metavar="N",
+                   help="start at segment N of the route (default 0)")
 
 
 def _common_arguments(p: argparse.ArgumentParser) -> None:
@@ -112,6 +117,8 @@ def parameter_values(args: argparse.Namespace) -> dict[str, Any]:
         ("safety.frame_timeout_s", "image_timeout"),
         ("control.gain", "gain"),
         ("control.forward_speed", "speed"),
+        ("start", "start"),
+        ("start_segment", "start_segment"),
     ):
         value = getattr(args, attr, None)
         if value is not None:

@@ -463,6 +463,18 @@ def test_reads_format_version_3(tmp_path: Path, synthetic_runs: Any) -> None:
     assert_load_fails(bad, "invalid 'layout'")
 
 
+def test_a_file_without_the_relocalize_section_loads_with_its_defaults(
+        saved: tuple[Route, Path], tmp_path: Path) -> None:
+    """Files written before the lost-robot settings existed have no ``relocalize`` section."""
+    from gisthoming.config import RelocalizeConfig
+
+    _, path = saved
+    old = tmp_path / "before.route"
+    edit_header(path, old, lambda h: h["config"].pop("relocalize"))
+    assert "relocalize" not in rf.read_header(old)["config"]
+    assert rf.load_route(old).config.relocalize == RelocalizeConfig()
+
+
 def test_newer_format_version(saved: tuple[Route, Path]) -> None:
     _, path = saved
     bad = path.with_name("v5.route")

@@ -422,7 +422,7 @@ class RelocalizeConfig:
                                  "the robot is elsewhere than the belief, seed the belief where "
                                  "they are and go on once it agrees")
     index_dims: int = option(32, "principal directions of the segment means kept in the "
-                                 "whole-route index (1 to 480)")
+                                 "whole-route index (at most the descriptor's length)")
     memory_frames: float = option(8.0, "frames over which the whole-route sequence search "
                                        "remembers the views (>= 1)")
     margin: float = option(0.1, "how much better (in fit: 1 is how well taught views fit "
@@ -430,8 +430,8 @@ class RelocalizeConfig:
                                 "the rest of the route, and than the belief's place, to count")
     lost_frames: int = option(3, "frames in a row a place outside the belief must win before "
                                  "the robot is lost")
-    confirm_frames: int = option(5, "frames in a row the belief must agree with a found place "
-                                    "before the robot goes on")
+    confirm_frames: int = option(5, "frames the belief must agree with a found place, while it "
+                                    "stands out, before the robot goes on")
     search_turn: float = option(0.0, "rad/s the robot turns on the spot while lost (0: it "
                                      "stands still)")
 

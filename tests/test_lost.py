@@ -63,12 +63,14 @@ def test_lost_until_a_place_stands_out_then_confirmed_by_the_belief() -> None:
     assert d.state is State.LOST and "no place" in d.reason
     d = mon.update(answer(12, margin=0.3), (0, 40), at_place=0.0)
     assert d.state is State.RELOCALIZING and d.changed
-    # The belief, seeded there, must agree for confirm_frames frames while the place stands
-    # out; frames where it no longer does (the views say little) do not count.
-    assert mon.update(answer(12), (10, 17), 0.9).state is State.RELOCALIZING
+    # The belief, seeded there, must agree for confirm_frames frames; while the robot moves,
+    # frames in which the place no longer stands out do not count; a robot standing still
+    # sees the same view, which need not stand out again.
     for _ in range(3):
-        d = mon.update(answer(12, margin=0.02), (10, 17), 0.9)
+        d = mon.update(answer(12, margin=0.02), (10, 17), 0.9, moved=True)
         assert d.state is State.RELOCALIZING and "waiting" in d.reason
+    assert mon.update(answer(12, margin=0.02), (10, 17), 0.9,
+                      moved=False).state is State.RELOCALIZING
     d = mon.update(answer(13), (10, 17), 0.9)
     assert d.state is State.TRACKING and "relocalized" in d.reason
 

@@ -430,8 +430,8 @@ class RelocalizeConfig:
                                 "the rest of the route, and than the belief's place, to count")
     lost_frames: int = option(3, "frames in a row a place outside the belief must win before "
                                  "the robot is lost")
-    confirm_frames: int = option(5, "frames the belief must agree with a found place, while it "
-                                    "stands out, before the robot goes on")
+    confirm_frames: int = option(5, "frames in a row the belief must agree with a found place "
+                                    "before the robot goes on")
     search_turn: float = option(0.0, "rad/s the robot turns on the spot while lost (0: it "
                                      "stands still)")
 

@@ -19,8 +19,9 @@ state             when                                                        th
                   anywhere, or a relocalization was asked for), and no place   on the spot at
                   on the route stands out by the margin yet                    ``search_turn``)
 ``relocalizing``  a place stands out: the belief is seeded there and must     stops
-                  agree with the search, while the place still stands out,
-                  for ``relocalize.confirm_frames`` frames; then ``tracking``
+                  agree with the search for ``relocalize.confirm_frames``
+                  frames (while the robot moves, frames in which the place
+                  still stands out); then ``tracking``
 ================  ==========================================================  ===============
 
 The search's score is a weighted mean of the recent views' fit
@@ -106,8 +107,8 @@ class LostMonitor:
         self.count = 0
         self.reason = reason
 
-    def update(self, answer: SearchAnswer, window: tuple[int, int], at_place: float
-               ) -> Decision:
+    def update(self, answer: SearchAnswer, window: tuple[int, int], at_place: float,
+               moved: bool = True) -> Decision:
         """One frame's evidence.
 
         Parameters
@@ -118,6 +119,10 @@ class LostMonitor:
             The segments ``[lo, hi)`` of the local window around the belief's place.
         at_place : float
             The search's best score at the belief's place (its segment and the two beside).
+        moved : bool
+            The robot moved since the last frame. While relocalizing, a frame of a moving
+            robot confirms the place only if the place still stands out; a standing robot sees
+            the same view again, which cannot stand out more than it did.
         """
         cfg = self.config
         before = self.state
@@ -138,10 +143,10 @@ class LostMonitor:
             else:
                 self.state, self.count, self.reason = State.TRACKING, 0, ""
         elif before is State.RELOCALIZING:
-            if inside and answer.margin < cfg.margin:
-                # The search agrees but no longer stands out (the views say little): wait.
-                self.reason = (f"relocalizing at segment {answer.segment}: waiting for the views "
-                               f"(margin {answer.margin:.2f} < {cfg.margin:g})")
+            if inside and moved and answer.margin < cfg.margin:
+                self.reason = (f"relocalizing at segment {answer.segment}: waiting for views "
+                               f"that tell it apart (margin {answer.margin:.2f} < "
+                               f"{cfg.margin:g})")
             elif inside:
                 self.count += 1
                 self.reason = (f"relocalizing at segment {answer.segment}: the belief agrees "
@@ -195,6 +200,7 @@ class Relocalizer:
         self._lefts = [shifted_lefts(w) for w in self.windows]
         #: The search's answer after the last frame (None before the first).
         self.answer: SearchAnswer | None = None
+        self._moved = True
 
     @property
     def state(self) -> State:
@@ -219,6 +225,7 @@ class Relocalizer:
         views = [maps.descriptors(lefts, w.width) for lefts, w in zip(self._lefts, self.windows,
                                                                        strict=True)]
         self.answer = self.search.update(self.index.fit(views), travelled)
+        self._moved = travelled > 0
         return self.answer
 
     def decide(self, place: int, window: tuple[int, int]) -> Decision:
@@ -229,7 +236,7 @@ class Relocalizer:
         """
         assert self.answer is not None, "observe a frame first"
         return self.monitor.update(self.answer, window,
-                                   self.search.best_in(place - 1, place + 2))
+                                   self.search.best_in(place - 1, place + 2), self._moved)
 
 
 def shifted_lefts(window: Window) -> NDArray[np.int64]:

@@ -257,12 +257,13 @@ class SequenceSearch:
 
     def answer(self) -> SearchAnswer:
         """The best segment now, its score and its margin."""
-        acc = self.acc / max(self.weight, 1e-12)
-        s = int(np.argmax(acc))
-        lo, hi = max(0, s - self.exclude), min(acc.size, s + self.exclude + 1)
-        rest = np.concatenate([acc[:lo], acc[hi:]])
-        runner = float(rest.max()) if rest.size else float(acc[s])
-        return SearchAnswer(s, float(acc[s]), float(acc[s]) - runner)
+        scale = 1.0 / max(self.weight, 1e-12)
+        s = int(np.argmax(self.acc))
+        lo, hi = max(0, s - self.exclude), min(self.acc.size, s + self.exclude + 1)
+        best = float(self.acc[s]) * scale
+        parts = [float(part.max()) for part in (self.acc[:lo], self.acc[hi:]) if part.size]
+        runner = max(parts) * scale if parts else best
+        return SearchAnswer(s, best, best - runner)
 
     def best_in(self, lo: int, hi: int) -> float:
         """The best score among segments ``[lo, hi)``."""

@@ -54,6 +54,9 @@ LOCALIZED_M = 1.0
 #: ``start_anywhere`` starts between these fractions of the route's length.
 ANYWHERE_RANGE = (0.05, 0.8)
 
+#: A kidnap moves the robot this share of the route's length unless told how far.
+KIDNAP_SHARE = 0.25
+
 
 @dataclass(frozen=True)
 class Kidnap:
@@ -63,21 +66,22 @@ class Kidnap:
     ----------
     at_fraction : float
         The robot is moved when it first reaches this fraction of the route's length (0..1).
-    by_m : float
-        How far along the route it is moved (> 0).
+    by_m : float or None
+        How far along the route it is moved (> 0); None: :data:`KIDNAP_SHARE` of the
+        route's length (3 m in the 12 m hallway, 25 m on the 100 m outdoor route).
     direction : str
         ``forward``, ``back`` or ``either`` (drawn per trial). A move that would leave the
         route goes the other way (and is clipped to the route).
     """
 
     at_fraction: float = 0.4
-    by_m: float = 3.0
+    by_m: float | None = None
     direction: str = "either"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.at_fraction) and 0 < self.at_fraction < 1):
             raise ValueError(f"kidnap at_fraction must be in (0, 1), got {self.at_fraction!r}")
-        if not (math.isfinite(self.by_m) and self.by_m > 0):
+        if self.by_m is not None and not (math.isfinite(self.by_m) and self.by_m > 0):
             raise ValueError(f"kidnap by_m must be > 0 metres, got {self.by_m!r}")
         if self.direction not in ("forward", "back", "either"):
             raise ValueError(f"kidnap direction must be forward, back or either, got "
@@ -552,14 +556,16 @@ def kidnap_pose(kidnap: Kidnap, path: Polyline, trajectory: FloatArray, along: f
                 trial: TrialConfig, rng: np.random.Generator) -> tuple[float, Pose]:
     """Where a kidnapped robot is put: (metres moved along the route, the pose).
 
-    ``kidnap.by_m`` forward or back from ``along`` (``either``: drawn), the other way where
-    the route ends first, with a lateral and heading offset drawn as at a trial's start.
+    ``kidnap.by_m`` (or :data:`KIDNAP_SHARE` of the route) forward or back from ``along``
+    (``either``: drawn), the other way where the route ends first, with a lateral and heading
+    offset drawn as at a trial's start.
     """
     sign = {"forward": 1.0, "back": -1.0}.get(kidnap.direction,
                                               1.0 if rng.uniform() < 0.5 else -1.0)
-    target = along + sign * kidnap.by_m
+    by = kidnap.by_m if kidnap.by_m is not None else KIDNAP_SHARE * path.length
+    target = along + sign * by
     if not 0.0 <= target <= 0.9 * path.length:
-        target = along - sign * kidnap.by_m
+        target = along - sign * by
     target = min(max(0.0, target), 0.9 * path.length)
     lateral = float(rng.uniform(-trial.lateral_offset_m, trial.lateral_offset_m))
     yaw = math.radians(float(rng.uniform(-trial.heading_offset_deg, trial.heading_offset_deg)))

@@ -104,7 +104,8 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--kidnap-at", type=float, default=0.4, metavar="FRACTION",
                    help="--kidnap when the robot reaches this fraction of the route (default 0.4)")
     s.add_argument("--kidnap-by", type=float, metavar="M",
-                   help="--kidnap this far along the route (default: a quarter of its length)")
+                   help="--kidnap this far along the route (default: a quarter of its length, "
+                   "at least 3 m)")
     s.add_argument("--kidnap-direction", choices=("either", "forward", "back"), default="either",
                    help="--kidnap forward, back, or either (drawn per trial; default)")
     s.add_argument("--start", choices=("start", "anywhere"), default="start",

@@ -54,8 +54,13 @@ LOCALIZED_M = 1.0
 #: ``start_anywhere`` starts between these fractions of the route's length.
 ANYWHERE_RANGE = (0.05, 0.8)
 
-#: A kidnap moves the robot this share of the route's length unless told how far.
+#: A kidnap moves the robot this share of the route's length, and at least
+#: :data:`KIDNAP_MIN_M`, unless told how far.
 KIDNAP_SHARE = 0.25
+
+#: The least distance of a kidnap unless told how far (metres; a move of a metre or so, in a
+#: course that repeats itself every metre, is a nudge more than a kidnap).
+KIDNAP_MIN_M = 3.0
 
 
 @dataclass(frozen=True)
@@ -68,7 +73,8 @@ class Kidnap:
         The robot is moved when it first reaches this fraction of the route's length (0..1).
     by_m : float or None
         How far along the route it is moved (> 0); None: :data:`KIDNAP_SHARE` of the
-        route's length (3 m in the 12 m hallway, 25 m on the 100 m outdoor route).
+        route's length, at least :data:`KIDNAP_MIN_M` (3 m in the indoor scenarios, 25 m on
+        the 100 m outdoor route).
     direction : str
         ``forward``, ``back`` or ``either`` (drawn per trial). A move that would leave the
         route goes the other way (and is clipped to the route).
@@ -556,13 +562,15 @@ def kidnap_pose(kidnap: Kidnap, path: Polyline, trajectory: FloatArray, along: f
                 trial: TrialConfig, rng: np.random.Generator) -> tuple[float, Pose]:
     """Where a kidnapped robot is put: (metres moved along the route, the pose).
 
-    ``kidnap.by_m`` (or :data:`KIDNAP_SHARE` of the route) forward or back from ``along``
+    ``kidnap.by_m`` (or :data:`KIDNAP_SHARE` of the route, at least :data:`KIDNAP_MIN_M`)
+    forward or back from ``along``
     (``either``: drawn), the other way where the route ends first, with a lateral and heading
     offset drawn as at a trial's start.
     """
     sign = {"forward": 1.0, "back": -1.0}.get(kidnap.direction,
                                               1.0 if rng.uniform() < 0.5 else -1.0)
-    by = kidnap.by_m if kidnap.by_m is not None else KIDNAP_SHARE * path.length
+    by = (kidnap.by_m if kidnap.by_m is not None
+          else max(KIDNAP_MIN_M, KIDNAP_SHARE * path.length))
     target = along + sign * by
     if not 0.0 <= target <= 0.9 * path.length:
         target = along - sign * by

@@ -15,9 +15,11 @@ from pathlib import Path
 
 import pytest
 
+from gisthoming.route import Route
 from gisthoming.sim.engine import choose_gl_backend
 from gisthoming.sim.errors import SimulationError
 from gisthoming.synthetic import CorridorWorld, SyntheticRun, repeat_run, teach_run
+from gisthoming.teach import Teacher
 
 # Before any test imports MuJoCo: a headless GL backend (a no-display machine aborts otherwise).
 with contextlib.suppress(SimulationError):  # then the simulator tests skip
@@ -54,3 +56,12 @@ def synthetic_runs() -> tuple[SyntheticRun, SyntheticRun]:
         teach_run(corridor, width=SYNTH_WIDTH, height=SYNTH_HEIGHT),
         repeat_run(corridor, width=SYNTH_WIDTH, height=SYNTH_HEIGHT),
     )
+
+
+@pytest.fixture(scope="session")
+def moving_route(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> Route:
+    """The teach run of :func:`synthetic_runs` with its motion recorded (0.5 m/s, 10 Hz)."""
+    teacher = Teacher()
+    for k, image in enumerate(synthetic_runs[0].frames):
+        teacher.add(image, timestamp=0.1 * k, forward_speed=0.5, turn_rate=0.0)
+    return teacher.finish()

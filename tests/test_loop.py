@@ -24,20 +24,12 @@ from gisthoming.repeat import Repeater
 from gisthoming.route import Route
 from gisthoming.sources import Frame
 from gisthoming.synthetic import SyntheticRun
-from gisthoming.teach import Teacher, teach
+from gisthoming.teach import teach
 
 
 @pytest.fixture(scope="module")
 def route(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> Route:
     return teach(synthetic_runs[0].frames)
-
-
-@pytest.fixture(scope="module")
-def moving_route(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> Route:
-    teacher = Teacher()
-    for k, image in enumerate(synthetic_runs[0].frames):
-        teacher.add(image, timestamp=0.1 * k, forward_speed=0.5, turn_rate=0.0)
-    return teacher.finish()
 
 
 class Collect:

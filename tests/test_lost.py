@@ -12,17 +12,8 @@ from gisthoming.relocalize import RouteIndex, SearchAnswer, SequenceSearch
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
 from gisthoming.synthetic import SyntheticRun
-from gisthoming.teach import Teacher
 
 CFG = RelocalizeConfig(margin=0.1, lost_frames=3, confirm_frames=2)
-
-
-@pytest.fixture(scope="module")
-def moving_route(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> Route:
-    teacher = Teacher()
-    for k, image in enumerate(synthetic_runs[0].frames):
-        teacher.add(image, timestamp=0.1 * k, forward_speed=0.5, turn_rate=0.0)
-    return teacher.finish()
 
 
 def answer(segment: int, score: float = 0.9, margin: float = 0.3) -> SearchAnswer:

@@ -517,7 +517,12 @@ def test_parameters_at_start_and_at_run_time(harness: Callable[..., Harness],
 ])  # fmt: skip
 def test_bad_parameters_are_refused(ros_env: int, tmp_path: Path, params: dict[str, Any],
                                     error: type[Exception], match: str) -> None:  # fmt: skip
-    params = {"route": str(tmp_path / "r.route"), **params}
+    assert_node_refuses(ros_env, {"route": str(tmp_path / "r.route"), **params}, error, match)
+
+
+def assert_node_refuses(ros_env: int, params: dict[str, Any], error: type[Exception],
+                        match: str) -> None:
+    """Starting the node with ``params`` raises ``error`` matching ``match``."""
     context = Context()
     rclpy.init(context=context, domain_id=ros_env, signal_handler_options=SignalHandlerOptions.NO)
     try:
@@ -535,15 +540,7 @@ def test_bad_parameters_are_refused(ros_env: int, tmp_path: Path, params: dict[s
 ])  # fmt: skip
 def test_bad_start_parameters_are_refused(ros_env: int, route_file: Path,
                                           params: dict[str, Any], match: str) -> None:
-    params = repeat_params(route_file, **params)
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_env, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        with pytest.raises(ConfigError, match=match):
-            GisthomingNode(context=context,
-                           parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
-    finally:
-        context.try_shutdown()
+    assert_node_refuses(ros_env, repeat_params(route_file, **params), ConfigError, match)
 
 
 # --- teach mode ------------------------------------------------------------------------------

@@ -70,6 +70,12 @@ LAYERS: dict[str, int] = {
     "commandline": LIBRARY,
     "threads": LIBRARY,  # one thread per step (threadpoolctl, OpenCV)
     # 2: I/O and tools
+    "baselines": TOOLS,  # the methods compared with; their routes are PNG images, features
+    "baselines.common": TOOLS,
+    "baselines.sequence": TOOLS,
+    "baselines.matsumoto": TOOLS,
+    "baselines.entropy": TOOLS,
+    "baselines.bearnav": TOOLS,
     "bag": TOOLS,
     "dashboard": TOOLS,
     "bench": TOOLS,

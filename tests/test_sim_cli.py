@@ -167,6 +167,11 @@ def test_the_bundled_atrium_world_teaches_and_repeats(capsys: pytest.CaptureFixt
          "unknown ending 'cliff': choose one of corridor, wall, doorway, open"),
         (["--world", "W", "--route", "R", "--ending", "wall"],
          "--ending applies to built-in scenarios"),
+        (["hallway", "--method", "bearnav", "--kidnap"], "--kidnap applies to gisthoming only"),
+        (["hallway", "--method", "entropy", "--start", "anywhere", "--camera-only"],
+         "--start anywhere, --camera-only applies to gisthoming only"),
+        (["hallway", "--method", "matsumoto", "--thesis"],
+         "--thesis and --method matsumoto do not go together"),
     ],
 )
 def test_bad_input_is_one_line(world: tuple[Path, Path], extra: list[str], message: str,
@@ -216,3 +221,29 @@ def test_route_storage_and_where_each_repeat_finished_are_reported(
             f"segment, {d['bytes_per_m'] / 1024:.0f} KB/m") in text
     assert (f"declared finished at most {trial['finish_short_m']:.2f} m short of the goal, "
             f"{d['early_finishes']} more than 0.3 m short") in text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["matsumoto", "entropy", "bearnav"])
+def test_a_baseline_method_repeats_in_the_loop(world: tuple[Path, Path], method: str,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    xml, route = world
+    argv = ["simulate", "--world", str(xml), "--route", str(route), "--trials", "2", "--seed",
+            "1", "--json", "-q", "--jobs", "1"]
+    assert main([*argv, "--method", method]) in (0, 1)
+    base = json.loads(capsys.readouterr().out)
+    assert base["method"] == method and base["trials"] == 2
+    assert base["settings"]["baseline"]["spacing_m"] > 0
+    assert main(argv) in (0, 1)
+    gist = json.loads(capsys.readouterr().out)
+    assert gist["method"] == "gisthoming"
+    # The same trials (start offsets, noise, scoring) for both methods, in the same world;
+    # the baselines see whole frames.
+    assert base["settings"]["trial"].pop("render_band") is False
+    gist["settings"]["trial"].pop("render_band")
+    assert base["settings"]["trial"] == gist["settings"]["trial"]
+    # Its stored views are its segments: 3 per metre (bearnav: 1), and the goal's.
+    per_m = 1.0 if method == "bearnav" else 3.0
+    assert base["segments"] == pytest.approx(base["path_length_m"] * per_m + 1, abs=1.5)
+    assert base["route_bytes"] > 1000 * base["segments"]  # images or features, not nothing
+    assert base["successes"] >= 1  # 3 m of a textured corridor: every method gets there

@@ -36,7 +36,7 @@ Methods (one pass over the pairs):
 ``gisthoming-mean``
     The defaults with fusion ``weighted_mean`` of the paths' peaks instead of the combined
     curve.
-``orb-histogram``, ``ncc-thumbnail``
+``orb-histogram``, ``ncc-thumbnail``, ``matsumoto-template``, ``mutual-information``
     See :mod:`~gisthoming.evaluation.heading_baselines`.
 
 Published error rates on the full Stromovka dataset (Krajník et al. 2016, 35 px tolerance):
@@ -295,8 +295,7 @@ def method_names(n_paths: int) -> list[str]:
         "gisthoming-cosine",
         "gisthoming-keyframe",
         "gisthoming-mean",
-        "orb-histogram",
-        "ncc-thumbnail",
+        *hb.PEERS,
     ]
 
 
@@ -386,7 +385,7 @@ def evaluate_heading(
     default_step = any(n == DEFAULT_METHOD or n.startswith("gisthoming-path") for n in names)
     gist_methods = default_step or bool(variants)
     est: dict[str, list[float]] = {name: [] for name in names}
-    timings = {n: 0.0 for n in (DEFAULT_METHOD, "orb-histogram", "ncc-thumbnail")
+    timings = {n: 0.0 for n in (DEFAULT_METHOD, *hb.PEERS)
                if n in names or (n == DEFAULT_METHOD and gist_methods)}
     extractor = GistExtractor(cfg.image, cfg.gist, cfg.teach.window[1])
 
@@ -429,16 +428,14 @@ def evaluate_heading(
             )
             est[name].append(r.heading_px)
         t1 = time.perf_counter()
-        if "orb-histogram" in est:
-            est["orb-histogram"].append(hb.orb_histogram_offset(ref, qry))
-        t2 = time.perf_counter()
-        if "ncc-thumbnail" in est:
-            est["ncc-thumbnail"].append(hb.ncc_thumbnail_offset(ref, qry))
-        t3 = time.perf_counter()
-        for name, dt in ((DEFAULT_METHOD, t1 - t0), ("orb-histogram", t2 - t1),
-                         ("ncc-thumbnail", t3 - t2)):
-            if name in timings:
-                timings[name] += dt
+        if DEFAULT_METHOD in timings:
+            timings[DEFAULT_METHOD] += t1 - t0
+        for name, (offset, _) in hb.PEERS.items():
+            if name in est:
+                est[name].append(offset(ref, qry))
+                t2 = time.perf_counter()
+                timings[name] += t2 - t1
+                t1 = t2
     bar.close()
 
     dataset = {
@@ -471,8 +468,7 @@ def evaluate_heading(
                 for name, rcfg in variants.items()
             },
         },
-        **{name: value for name, value in (("orb-histogram", hb.ORB_SETTINGS),
-                                           ("ncc-thumbnail", hb.NCC_SETTINGS)) if name in names},
+        **{name: settings for name, (_, settings) in hb.PEERS.items() if name in names},
         "methods": names,
         "config": cfg.to_dict(),
     }

@@ -1,53 +1,50 @@
-"""Heading-offset baselines: ORB displacement histogram and NCC thumbnail sweep.
+"""Heading-offset baselines: ORB histogram, NCC thumbnails, Matsumoto's template, MI.
 
-Both estimate the horizontal offset of a query image relative to a reference image of the same
+Each estimates the horizontal offset of a query image relative to a reference image of the same
 place, in full-resolution pixels, with gisthoming's sign convention (README "Conventions"):
 positive means content at column u of the reference appears near column u + offset in the query.
 
 ``orb-histogram`` (the vote Bearnav uses)
-    ORB features of both grey images (``cv2.ORB_create(nfeatures=1000)``), brute-force
-    Hamming matching (every reference feature's nearest query feature, no ratio test: under
-    seasonal change a ratio test of 0.8 keeps too few true matches), matches whose vertical
-    displacement exceeds 10 % of the image height dropped (the camera height does not change
-    along a route), a histogram of the horizontal displacements ``x_query - x_reference`` of
-    the matches with 10 px bins
-    (at the image's own resolution), and the mean displacement of the matches in the modal bin
-    as the estimate. Fewer than 5 matches: the estimate is 0.
+    ORB features of both grey images, brute-force Hamming matching (every reference feature's
+    nearest query feature, no ratio test: under seasonal change a ratio test of 0.8 keeps too
+    few true matches), matches whose vertical displacement exceeds 10 % of the image height
+    dropped (the camera height does not change along a route), a histogram of the horizontal
+    displacements ``x_query - x_reference`` with 10 px bins (at the image's own resolution),
+    and the mean displacement of the matches in the modal bin as the estimate
+    (:mod:`gisthoming.baselines.bearnav`). Fewer than 5 matches: the estimate is 0.
 ``ncc-thumbnail`` (as QUT's teach-repeat does)
     Patch-normalised grey thumbnails (128 px wide, height keeping the aspect ratio rounded to a
     multiple of the 8 px patch; :func:`gisthoming.evaluation.baselines.thumbnail`), the query
     thumbnail shifted by every s in -64 .. 64 columns and its overlap with the reference
     compared by normalised cross-correlation; the best s (refined by a parabola through its
     neighbours) scaled back to full resolution.
+``matsumoto-template`` (Matsumoto's VSRR)
+    The central rectangle of the reference, at 160 x 120, found in the query by normalised
+    cross-correlation (:func:`gisthoming.baselines.matsumoto.template_match`).
+``mutual-information`` (entropy homing)
+    The horizontal shift of the query maximizing its mutual information with the reference
+    (:func:`gisthoming.baselines.entropy.mi_match`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from gisthoming.baselines import bearnav, entropy, matsumoto
+from gisthoming.baselines.common import grey, parabola_peak
 from gisthoming.evaluation.baselines import thumbnail
 
-ORB_FEATURES = 1000
-ORB_MAX_DY_FRACTION = 0.1
-ORB_BIN_PX = 10.0
-ORB_MIN_MATCHES = 5
 NCC_WIDTH = 128
 NCC_PATCH = 8
 NCC_MAX_SHIFT_FRACTION = 0.5
 
 ORB_SETTINGS: dict[str, Any] = {
-    "detector": f"cv2.ORB_create(nfeatures={ORB_FEATURES}) on the grey full-resolution image",
-    "matching": "brute-force Hamming, nearest neighbour, no ratio test",
-    "max_vertical_displacement": f"{ORB_MAX_DY_FRACTION} x image height",
-    "bin_px": ORB_BIN_PX,
-    "estimate": "mean horizontal displacement of the matches in the modal histogram bin",
-    "min_matches": ORB_MIN_MATCHES,
-    "fallback": "0 px with fewer matches",
-}
+    k: v for k, v in bearnav.SETTINGS.items() if k not in ("spacing_m", "velocities")}
 NCC_SETTINGS: dict[str, Any] = {
     "thumbnail_width": NCC_WIDTH,
     "thumbnail_height": "width * H / W, rounded to a multiple of the patch",
@@ -58,43 +55,6 @@ NCC_SETTINGS: dict[str, Any] = {
     "score": "normalised cross-correlation of the overlapping columns",
     "estimate": "best shift (parabolic sub-column refinement) * W / thumbnail width",
 }
-
-
-def _grey_u8(image: NDArray[np.generic]) -> NDArray[np.uint8]:
-    arr = np.asarray(image)
-    if arr.ndim == 3:
-        arr = arr.mean(axis=2)
-    if arr.ndim != 2 or arr.size == 0:
-        raise ValueError(f"image must have shape (H, W) or (H, W, C), got {np.shape(image)}")
-    out: NDArray[np.uint8] = np.clip(arr, 0, 255).astype(np.uint8)
-    return out
-
-
-def orb_matches_dx(
-    reference: NDArray[np.generic], query: NDArray[np.generic]
-) -> NDArray[np.float64]:
-    """Horizontal displacements ``x_query - x_reference`` of the vertically consistent matches.
-
-    Parameters
-    ----------
-    reference, query : ndarray, shape (H, W) or (H, W, C)
-
-    Returns
-    -------
-    ndarray of float64, shape (M,)
-    """
-    orb = cv2.ORB_create(nfeatures=ORB_FEATURES)  # type: ignore[attr-defined]
-    kr, dr = orb.detectAndCompute(_grey_u8(reference), None)
-    kq, dq = orb.detectAndCompute(_grey_u8(query), None)
-    if dr is None or dq is None or len(kr) < 2 or len(kq) < 2:
-        return np.zeros(0)
-    max_dy = ORB_MAX_DY_FRACTION * np.asarray(reference).shape[0]
-    dx: list[float] = []
-    for m in cv2.BFMatcher(cv2.NORM_HAMMING).match(dr, dq):
-        (xr, yr), (xq, yq) = kr[m.queryIdx].pt, kq[m.trainIdx].pt
-        if abs(yq - yr) <= max_dy:
-            dx.append(xq - xr)
-    return np.asarray(dx, dtype=np.float64)
 
 
 def orb_histogram_offset(reference: NDArray[np.generic], query: NDArray[np.generic]) -> float:
@@ -108,17 +68,31 @@ def orb_histogram_offset(reference: NDArray[np.generic], query: NDArray[np.gener
     -------
     float
         Pixels at the images' resolution (positive: content moved right); 0 with fewer than
-        :data:`ORB_MIN_MATCHES` matches.
+        :data:`~gisthoming.baselines.bearnav.MIN_MATCHES` matches.
     """
-    dx = orb_matches_dx(reference, query)
-    if dx.size < ORB_MIN_MATCHES:
-        return 0.0
-    width = float(np.asarray(reference).shape[1])
-    edges = np.arange(-width - ORB_BIN_PX / 2, width + ORB_BIN_PX, ORB_BIN_PX)
-    counts, _ = np.histogram(dx, bins=edges)
-    b = int(np.argmax(counts))
-    inside = dx[(dx >= edges[b]) & (dx < edges[b + 1])]
-    return float(inside.mean())
+    ref = np.asarray(reference)
+    dx = bearnav.displacements(bearnav.features(ref), bearnav.features(query), ref.shape[0])
+    offset = bearnav.histogram_offset(dx, ref.shape[1])
+    return 0.0 if offset is None else offset
+
+
+def matsumoto_offset(reference: NDArray[np.generic], query: NDArray[np.generic]) -> float:
+    """Offset of ``query`` relative to ``reference`` by Matsumoto's central template (px)."""
+    ref = matsumoto.prepare(grey(reference))
+    offset, _ = matsumoto.template_match(ref, matsumoto.prepare(grey(query)))
+    return float(offset * np.asarray(reference).shape[1] / ref.shape[1])
+
+
+def mutual_information_offset(reference: NDArray[np.generic],
+                              query: NDArray[np.generic]) -> float:
+    """Offset of ``query`` relative to ``reference`` maximizing their mutual information (px)."""
+    ref = entropy.prepare(grey(reference))
+    qry = entropy.prepare(grey(query))
+    if qry.shape != ref.shape:
+        qry = np.asarray(cv2.resize(qry, (ref.shape[1], ref.shape[0]),
+                                    interpolation=cv2.INTER_AREA), dtype=np.uint8)
+    offset, _ = entropy.mi_match(ref, qry)
+    return float(offset * np.asarray(reference).shape[1] / ref.shape[1])
 
 
 def _thumb(image: NDArray[np.generic]) -> NDArray[np.float32]:
@@ -178,11 +152,20 @@ def ncc_thumbnail_offset(reference: NDArray[np.generic], query: NDArray[np.gener
         Pixels at the reference's resolution (positive: content moved right).
     """
     shifts, scores = ncc_curve(reference, query)
-    k = int(np.argmax(scores))
-    best = float(shifts[k])
-    if 0 < k < scores.size - 1:
-        y0, y1, y2 = scores[k - 1], scores[k], scores[k + 1]
-        den = y0 - 2.0 * y1 + y2
-        if den < 0:
-            best += float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5))
+    best = float(shifts[0]) + parabola_peak(scores, int(np.argmax(scores)))
     return float(best * np.asarray(reference).shape[1] / NCC_WIDTH)
+
+
+MATSUMOTO_SETTINGS: dict[str, Any] = {
+    k: v for k, v in matsumoto.SETTINGS.items() if k not in ("spacing_m", "advance")}
+MI_SETTINGS: dict[str, Any] = {
+    k: v for k, v in entropy.SETTINGS.items() if k not in ("control", "advance")}
+
+#: The peers of ``evaluate heading``: name -> (offset function, its settings).
+PEERS: dict[str, tuple[Callable[[NDArray[np.generic], NDArray[np.generic]], float],
+                       dict[str, Any]]] = {
+    "orb-histogram": (orb_histogram_offset, ORB_SETTINGS),
+    "ncc-thumbnail": (ncc_thumbnail_offset, NCC_SETTINGS),
+    "matsumoto-template": (matsumoto_offset, MATSUMOTO_SETTINGS),
+    "mutual-information": (mutual_information_offset, MI_SETTINGS),
+}

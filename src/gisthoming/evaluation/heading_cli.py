@@ -37,7 +37,8 @@ def add_heading_parser(evaluate_subparsers: Any) -> argparse.ArgumentParser:
         description=(
             "For every image pair (reference frame i, query frame i: the same place at "
             "different times) estimate the horizontal offset of the query with each method "
-            "(gisthoming and its per-path / fusion variants, orb-histogram, ncc-thumbnail) and "
+            "(gisthoming and its per-path / fusion variants, orb-histogram, ncc-thumbnail, "
+            "matsumoto-template, mutual-information) and "
             "report the error rate (off by more than the tolerance) and the median absolute "
             "error, as in Krajnik et al. (RAS 2016)."
         ),

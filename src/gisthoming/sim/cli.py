@@ -1,6 +1,7 @@
 """``gisthoming simulate``: closed-loop teach-and-repeat trials in MuJoCo.
 
     gisthoming simulate SCENARIO [--ending corridor|wall|doorway|open] [--trials N]
+                        [--method gisthoming|thesis|matsumoto|entropy|bearnav]
                         [--seed S] [--json] [--plot FILE.png] [--video FILE.mp4]
                         [--view FILE.rrd] [--output RESULTS.json] [--save-route FILE]
     gisthoming simulate --world WORLD.xml --route WAYPOINTS.csv [...]
@@ -23,6 +24,9 @@ from gisthoming.commandline import check_writable, config_from_args, progress_fa
 from gisthoming.errors import GisthomingError
 
 SCENARIO_NAMES = ("hallway", "turn", "tight", "outdoor")
+#: The baseline methods (:data:`gisthoming.baselines.METHODS`, named here to keep start-up fast).
+BASELINES = ("matsumoto", "entropy", "bearnav")
+METHOD_NAMES = ("gisthoming", "thesis", *BASELINES)
 #: The shortest route a trial is run on (m): a shorter one teaches a frame or two.
 MIN_LENGTH_M = 1.0
 
@@ -84,8 +88,11 @@ def add_subcommand(sub: Any) -> None:
                    help="segment threshold of the taught route in rad (default 0.25)")
     s.add_argument("--config", metavar="FILE.json",
                    help="gisthoming configuration sections, as for 'gisthoming teach --config'")
-    s.add_argument("--thesis", action="store_true",
-                   help="repeat with the thesis's Algorithm 2 (no gisthoming improvements)")
+    s.add_argument("--method", choices=METHOD_NAMES, default="gisthoming",
+                   help="what teaches and repeats: gisthoming (default), thesis (the thesis's "
+                        "method, Config.thesis()), or a baseline: matsumoto (VSRR), entropy "
+                        "(mutual-information homing), bearnav")
+    s.add_argument("--thesis", action="store_true", help="the same as --method thesis")
     s.add_argument("--lateral", type=float, default=0.3, metavar="M",
                    help="largest sideways start offset in m (default 0.3)")
     s.add_argument("--yaw", type=float, default=10.0, metavar="DEG",
@@ -175,6 +182,23 @@ def check_options(args: argparse.Namespace) -> None:
         raise GisthomingError(f"--lateral must be a number of metres >= 0, got {args.lateral:g}")
     if getattr(args, "kidnap", False) and getattr(args, "start", "start") == "anywhere":
         raise GisthomingError("--kidnap and --start anywhere do not go together")
+    method = getattr(args, "method", "gisthoming")
+    if getattr(args, "thesis", False) and method not in ("gisthoming", "thesis"):
+        raise GisthomingError(f"--thesis and --method {method} do not go together")
+    if method not in ("gisthoming", "thesis"):
+        clash = [o for o, v in (("--kidnap", getattr(args, "kidnap", False)),
+                                ("--start anywhere", getattr(args, "start", "") == "anywhere"),
+                                ("--camera-only", getattr(args, "camera_only", False)),
+                                ("--video", getattr(args, "video", None)),
+                                ("--view", getattr(args, "view", None)),
+                                ("--save-route", getattr(args, "save_route", None)),
+                                ("--paths", getattr(args, "paths", None)),
+                                ("--threshold", getattr(args, "threshold", None)),
+                                ("--grid", getattr(args, "grid", None))) if v]
+        if clash:
+            raise GisthomingError(
+                f"--method {method} is a baseline that is taught with odometry and keeps no "
+                f"localization state; {', '.join(clash)} applies to gisthoming only")
     if getattr(args, "ending", None) is not None:
         from gisthoming.sim.worlds import check_ending
 
@@ -245,8 +269,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         changes["teach.threshold_rad"] = args.threshold
     base = config_from_args(argparse.Namespace(config=args.config))
     config = base.replace(**changes) if changes else base
-    if args.thesis:
+    method = "thesis" if args.thesis else args.method
+    if method == "thesis":
         config = config.thesis()
+    baseline = None
+    if method in BASELINES:
+        from gisthoming.baselines import teacher
+
+        # The thesis's entropy homing needed 5 key images per metre in the tight course.
+        baseline = teacher(method, dense=args.scenario == "tight")
     if args.world is not None and (args.teach_lighting or args.repeat_lighting):
         raise GisthomingError("--teach-lighting and --repeat-lighting apply to built-in "
                               "scenarios; a --world file sets its own lights")
@@ -293,7 +324,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                 config=config, trial=tc,
                                 progress=progress_factory(args.quiet),
                                 watch=watch if args.video or args.view else None,
-                                ending=ending, jobs=jobs, scheduler=args.scheduler)
+                                ending=ending, jobs=jobs, scheduler=args.scheduler,
+                                method=method, baseline=baseline)
     except BaseException:
         for r in recorders:
             r.discard()

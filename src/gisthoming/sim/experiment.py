@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from gisthoming.baselines import BaselineTeacher, load
+from gisthoming.baselines.common import unpack
 from gisthoming.config import Config, RepeatConfig
 from gisthoming.loop import Observer
 from gisthoming.route import Route
@@ -99,6 +101,9 @@ class Report:
     ending : str or None
         What lies around the route's end in a built-in scenario
         (:data:`gisthoming.sim.worlds.ENDINGS`); None for a user's world.
+    method : str
+        The method repeated: ``gisthoming``, ``thesis`` (``Config.thesis()``) or a baseline
+        (:data:`gisthoming.baselines.METHODS`; its stored views count as segments).
     repeat_wall_s : float or None
         Wall-clock seconds of all repeats (less than the trials' own seconds when they ran in
         parallel).
@@ -114,20 +119,29 @@ class Report:
     repeat_timing: Timing = field(default_factory=Timing)
     ending: str | None = None
     repeat_wall_s: float | None = None
+    method: str = "gisthoming"
+
+    @property
+    def segments_per_path(self) -> list[int]:
+        """Segments of each path (a baseline's stored views, as one path)."""
+        if self.teach.baseline is not None:
+            return [load(self.teach.baseline).n_places]
+        return list(self.teach.route.segments)
 
     @property
     def segments(self) -> int:
         """Segments of the route (median over paths)."""
-        return int(np.median(self.teach.route.segments))
+        return int(np.median(self.segments_per_path))
 
     def to_dict(self, *, per_trial: bool = True) -> dict[str, Any]:
         """JSON-ready summary (the ``--json`` output)."""
         length = self.teach.length_m
-        segments = self.teach.route.segments
+        segments = self.segments_per_path
         finish_short = self.summary.finish_short_max_m
         repeat_ms = self.repeat_timing.per_frame_ms()
         out: dict[str, Any] = {
             "scenario": self.scenario,
+            "method": self.method,
             "ending": self.ending,
             "trials": self.summary.trials,
             "successes": self.summary.successes,
@@ -140,7 +154,7 @@ class Report:
             "route_bytes": self.route_bytes,
             "bytes_per_segment": round(self.route_bytes / (sum(segments) / len(segments)), 1),
             "segments": self.segments,
-            "segments_per_path": list(self.teach.route.segments),
+            "segments_per_path": segments,
             "path_length_m": round(length, 3),
             "segments_per_m": round(self.segments / length, 3) if length > 0 else None,
             "bytes_per_m": round(self.route_bytes / length, 1) if length > 0 else None,
@@ -233,6 +247,8 @@ def run_experiment(
     ending: str | None = None,
     jobs: int = 1,
     scheduler: str | None = None,
+    method: str = "gisthoming",
+    baseline: BaselineTeacher | None = None,
 ) -> Report:
     """Teach ``teach_scene`` once and repeat it ``trials`` times in ``repeat_scene``.
 
@@ -262,24 +278,34 @@ def run_experiment(
         results are those of a serial run.
     scheduler : str, optional
         Repeat the trials on the Dask cluster at this address instead.
+    method : str
+        The method's name for the report (``config`` is the thesis's for ``thesis``).
+    baseline : BaselineTeacher, optional
+        Teach and repeat this baseline method instead of gisthoming (on whole frames).
     """
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     tc = trial or TrialConfig()
+    if baseline is not None:
+        if watch is not None:
+            raise ValueError("a baseline method's trials are not watched (no video or view)")
+        tc = dataclasses.replace(tc, render_band=False)  # the baselines use whole frames
     cfg = config or Config()
     with Simulator(teach_scene, tc.camera, rows=render_rows(tc, cfg.image)) as sim:
         expected = int(Polyline(teach_scene.waypoints).length * tc.camera.rate_hz / tc.teach_speed)
         bar = progress(expected, "teach") if progress else None
         try:
-            taught = teach_run(sim, cfg, tc, seed=seed, progress=bar)
+            taught = teach_run(sim, cfg, tc, seed=seed, progress=bar, baseline=baseline)
         finally:
             if bar is not None:
                 bar.close()
     # Every trial repeats the route as saved and loaded, as a robot would.
     stored, n_bytes = saved_route(taught.route)
     taught = dataclasses.replace(taught, route=stored)
+    if taught.baseline is not None:
+        n_bytes = len(taught.baseline)
     observers = list(watch(taught.route, taught.trajectory)) if watch is not None else []
     rows = render_rows(tc, taught.route.config.image)
     results: list[Trial] = []
@@ -335,11 +361,14 @@ def run_experiment(
         "jobs": 1 if scheduler is not None else jobs,
         "scheduler": scheduler,
     }
+    if taught.baseline is not None:
+        settings["baseline"] = unpack(taught.baseline)[1]
     return Report(
         scenario=teach_scene.name, ending=ending, teach=taught, trials=results,
         summary=summarize([t.score for t in results]),
         route_bytes=n_bytes, settings=settings,
         teach_timing=taught.timing, repeat_timing=repeat_timing, repeat_wall_s=repeat_wall_s,
+        method=method,
     )
 
 

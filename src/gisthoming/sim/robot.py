@@ -89,6 +89,9 @@ class DiffDrive:
         self.rng = rng or np.random.default_rng(0)
         self.pose = pose
         self.slip: FloatArray = self.rng.uniform(0.0, self.config.wheel_slip, size=2)
+        #: Distance the wheel encoders measured so far (m): the wheels' turning with the
+        #: actuation noise, before the slip (which the encoders do not see).
+        self.odometry_m = 0.0
 
     def step(self, command: Command, dt: float) -> Pose:
         """Drive ``dt`` seconds with ``command`` and return the new pose."""
@@ -98,6 +101,8 @@ class DiffDrive:
                            command.linear + command.angular * half])  # left, right
         if cfg.actuation_noise > 0:
             wheels = wheels * (1.0 + self.rng.normal(0.0, cfg.actuation_noise, size=2))
+        turning = np.clip(wheels, -cfg.max_wheel_speed, cfg.max_wheel_speed)
+        self.odometry_m += abs(float(turning.mean())) * dt
         wheels = np.clip(wheels * (1.0 - self.slip), -cfg.max_wheel_speed, cfg.max_wheel_speed)
         v = float(wheels.mean())
         w = float((wheels[1] - wheels[0]) / cfg.wheel_base_m)

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gisthoming.baselines import BaselineTeacher, load
 from gisthoming.config import Config, ImageConfig, RepeatConfig, SafetyConfig
 from gisthoming.loop import Action, LoopStep, Observer, RobotLoop
 from gisthoming.repeat import Repeater
@@ -195,12 +196,16 @@ class TeachRun:
     collisions : int
         Frames at which the base touched an obstacle.
     timing : Timing
+    baseline : bytes or None
+        The route of a baseline method (:mod:`gisthoming.baselines`) taught on the same drive,
+        as that method stores it; None: gisthoming's route is repeated.
     """
 
     route: Route
     trajectory: FloatArray
     collisions: int
     timing: Timing
+    baseline: bytes | None = None
 
     @property
     def length_m(self) -> float:
@@ -378,6 +383,7 @@ def teach_run(
     seed: int = 0,
     progress: Any = None,
     metadata: dict[str, Any] | None = None,
+    baseline: BaselineTeacher | None = None,
 ) -> TeachRun:
     """Drive the waypoints under ground-truth control and teach a route from the camera.
 
@@ -394,6 +400,9 @@ def teach_run(
         Gets ``update(1)`` per frame.
     metadata : dict, optional
         Stored in the route.
+    baseline : BaselineTeacher, optional
+        Also teaches a baseline method from the same frames, with the base's odometry
+        (:attr:`~gisthoming.sim.robot.DiffDrive.odometry_m`) and the velocities sent.
     """
     tc = trial or TrialConfig()
     cfg = sim_config(config or Config(), tc)
@@ -403,6 +412,7 @@ def teach_run(
     dt = 1.0 / tc.camera.rate_hz
     longest = int(4 * follower.path.length / (tc.teach_speed * dt)) + 100
     timing, poses, collisions = Timing(), [], 0
+    odometry = 0.0
     t_start = time.perf_counter()
     for k in range(longest):
         pose = drive.pose
@@ -410,6 +420,9 @@ def teach_run(
         collisions += hit
         t1 = time.perf_counter()
         command = follower.command(pose)
+        if baseline is not None:
+            baseline.add(image, drive.odometry_m - odometry, command.linear, command.angular)
+            odometry = drive.odometry_m
         if tc.record_motion:
             teacher.add(image, timestamp=k * dt, forward_speed=command.linear,
                         turn_rate=command.angular)
@@ -426,7 +439,8 @@ def teach_run(
     timing.total_s = time.perf_counter() - t_start
     meta = {"source": f"simulated world {sim.scene.name!r}", "lighting": sim.scene.lighting}
     meta.update(metadata or {})
-    return TeachRun(teacher.finish(meta), np.asarray(poses), collisions, timing)
+    return TeachRun(teacher.finish(meta), np.asarray(poses), collisions, timing,
+                    None if baseline is None else baseline.finish().to_bytes())
 
 
 def repeat_trial(
@@ -459,7 +473,13 @@ def repeat_trial(
         Get every step of the robot loop, with the true pose (dashboards, videos, viewers);
         closed at the end of the trial.
     progress : tqdm-like, optional
+
+    A ``taught`` run with a baseline route repeats that method instead
+    (:func:`repeat_baseline_trial`; no observers).
     """
+    if taught.baseline is not None:
+        return repeat_baseline_trial(sim, taught, trial, index=index, seed=seed,
+                                     progress=progress)
     tc = trial or TrialConfig()
     rng = np.random.default_rng((seed, index + 1))
     path = Polyline(taught.trajectory)
@@ -542,6 +562,77 @@ def repeat_trial(
     return Trial(index, start, score, traj, np.asarray(segments, dtype=np.int64),
                  np.asarray(heading), collisions, timing,
                  {k: v for k, v in loop.summary.actions.items() if v}, reloc)
+
+
+def repeat_baseline_trial(
+    sim: Simulator,
+    taught: TeachRun,
+    trial: TrialConfig | None = None,
+    *,
+    index: int = 0,
+    seed: int = 0,
+    progress: Any = None,
+) -> Trial:
+    """Repeat a baseline method's route (``taught.baseline``) as :func:`repeat_trial` does.
+
+    The same start offsets (the same draws of the trial's random stream), the same noisy base,
+    the same limits and scoring; the method gets each frame and the base's odometry since the
+    last, and steers with the route's control settings (gain, speed, limits; no feed-forward).
+    A baseline keeps no localization state: no kidnaps or starts anywhere.
+    """
+    tc = trial or TrialConfig()
+    if taught.baseline is None:
+        raise ValueError("repeat_baseline_trial needs a TeachRun with a baseline route")
+    if tc.kidnap is not None or tc.start_anywhere:
+        raise ValueError("the baseline methods do not relocalize: no --kidnap or --start "
+                         "anywhere")
+    rng = np.random.default_rng((seed, index + 1))
+    path = Polyline(taught.trajectory)
+    lateral = float(rng.uniform(-tc.lateral_offset_m, tc.lateral_offset_m))
+    yaw = math.radians(float(rng.uniform(-tc.heading_offset_deg, tc.heading_offset_deg)))
+    start = offset_pose(Pose(*taught.trajectory[0]), lateral, yaw)
+    drive = DiffDrive(start, tc.drive, rng)
+    method = load(taught.baseline)
+    repeater = method.repeater(taught.route.config.control)
+    dt = 1.0 / tc.camera.rate_hz
+    limit = int(tc.timeout_factor * len(taught.trajectory)) + 100
+    abort_m = tc.abort_factor * tc.criteria.path_tolerance_m
+    timing, poses, places, heading = Timing(), [], [], []
+    collisions, stopped, odometry = 0, "timed out", 0.0
+    finished_at: int | None = None
+    t_start = time.perf_counter()
+    for _ in range(limit):
+        pose = drive.pose
+        image, hit = _look(sim, pose, timing)
+        collisions += hit
+        t1 = time.perf_counter()
+        step = repeater.step(image, drive.odometry_m - odometry)
+        odometry = drive.odometry_m
+        timing.gisthoming_s += time.perf_counter() - t1
+        poses.append(pose.as_array())
+        places.append(step.place)
+        heading.append(step.heading_px)
+        if progress is not None:
+            progress.update(1)
+        if step.finished:
+            stopped, finished_at = "finished", len(poses) - 1
+            break
+        if float(path.project([[pose.x, pose.y]])[0][0]) > abort_m:
+            stopped = "left the route"
+            break
+        drive.step(step.command, dt)
+    timing.frames = len(poses)
+    timing.total_s = time.perf_counter() - t_start
+    score = score_trial(
+        taught.trajectory, np.asarray(poses), criteria=tc.criteria,
+        segments_reached=max(places) + 1, segments=repeater.n_places,
+        stopped_because=None if stopped == "finished" else stopped, finished_at=finished_at,
+    )
+    actions = {"drive": len(poses) - (finished_at is not None)}
+    if finished_at is not None:
+        actions["finished"] = 1
+    return Trial(index, start, score, np.asarray(poses), np.asarray(places, dtype=np.int64),
+                 np.asarray(heading), collisions, timing, actions, None)
 
 
 def pose_at(trajectory: FloatArray, arc: FloatArray, along: float) -> Pose:

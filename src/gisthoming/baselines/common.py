@@ -21,6 +21,7 @@ import io
 import json
 import math
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -151,10 +152,8 @@ def pack(method: str, settings: dict[str, Any], arrays: dict[str, NDArray[Any]],
     out = io.BytesIO()
     named: dict[str, NDArray[Any]] = {"method": np.asarray(method),
                                       "settings": np.asarray(json.dumps(settings)), **arrays}
-    if compressed:
-        np.savez_compressed(out, **named)
-    else:
-        np.savez(out, **named)
+    save: Callable[..., None] = np.savez_compressed if compressed else np.savez
+    save(out, **named)
     return out.getvalue()
 
 

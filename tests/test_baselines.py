@@ -131,8 +131,16 @@ def test_bearnav_replays_the_taught_velocities_by_odometry(runs: tuple) -> None:
     t = bearnav.BearnavTeacher()
     for k, im in enumerate(frames):
         t.add(im, step if k else 0.0, 0.25, 0.1 if k < len(frames) // 2 else -0.1)
-    route = load(t.finish().to_bytes())
+    taught = t.finish()
+    route = load(taught.to_bytes())
     assert isinstance(route, bearnav.BearnavRoute)
+    # Stored as Bearnav stores it (YAML, float32 descriptors), read back exactly.
+    for a, b in zip(taught.maps, route.maps, strict=True):
+        assert np.array_equal(a.xy, b.xy) and np.array_equal(a.descriptors, b.descriptors)
+    assert np.array_equal(taught.profile, route.profile)
+    assert len(taught.to_bytes()) > 3 * taught.compact_bytes()
+    with pytest.raises(GisthomingError, match=r"not OpenCV YAML|lacks"):
+        bearnav.map_from_yaml(b"Keypoints: [1, 2")
     rep = route.repeater(ControlConfig(gain=0.0))  # no correction: the taught turn alone
     first = rep.step(repeat[0], 0.0)
     assert first.command.linear == pytest.approx(0.25)

@@ -12,10 +12,13 @@ the path, and the odometry's error along the path stays as it was.
 What this implementation chooses:
 
 * **map**: one map image's ORB features every :data:`SPACING_M` of odometry (and the last
-  frame): at most :data:`~gisthoming.baselines.bearnav.FEATURES` per image, keypoint positions as
-  float32 and 32-byte descriptors, in a compressed ``.npz`` (Bearnav keeps them in OpenCV's
-  YAML files, several times larger); the velocities of every taught frame with the odometry
-  distance at which they were sent;
+  frame), at most :data:`FEATURES` per image, stored as Bearnav's mapper stores them: one
+  OpenCV YAML file per map image with the keypoints (x, y, size, angle, response, octave,
+  class id) and the descriptors as float32 (``stroll_bearnav``'s feature message carries them
+  as floats), and the path profile (odometry distance, forward speed, turn rate and flipper
+  speed of every taught frame) as YAML; the files go uncompressed into the route archive.
+  Bearnav also writes the camera image into the last map file; that one image is left out.
+  :func:`compact_bytes` gives the size of the same map in a compact binary form;
 * **features**: ``cv2.ORB_create(nfeatures=FEATURES)`` on the grey full-resolution frame,
   brute-force Hamming matching with no ratio test, matches moving more than
   :data:`MAX_DY_FRACTION` of the image height vertically dropped, the horizontal displacements
@@ -75,10 +78,26 @@ ByteArray = NDArray[np.uint8]
 
 @dataclass(frozen=True)
 class Features:
-    """ORB features of one image: positions (n, 2) float32 (x, y) and descriptors (n, 32)."""
+    """ORB features of one image.
+
+    Attributes
+    ----------
+    xy : ndarray of float32, shape (n, 2)
+        Keypoint positions (x, y) in pixels.
+    descriptors : ndarray of uint8, shape (n, 32)
+    attributes : ndarray of float32, shape (n, 5)
+        The keypoints' size, angle, response, octave and class id (stored, not used).
+    """
 
     xy: FloatArray
     descriptors: ByteArray
+    attributes: FloatArray
+
+    @classmethod
+    def empty(cls) -> Features:
+        """No features."""
+        return cls(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8),
+                   np.zeros((0, 5), np.float32))
 
 
 def features(image: NDArray[np.generic]) -> Features:
@@ -86,9 +105,72 @@ def features(image: NDArray[np.generic]) -> Features:
     orb = cv2.ORB_create(nfeatures=FEATURES)  # type: ignore[attr-defined]
     keypoints, desc = orb.detectAndCompute(grey(image), None)
     if desc is None or not keypoints:
-        return Features(np.zeros((0, 2), np.float32), np.zeros((0, 32), np.uint8))
+        return Features.empty()
     xy = np.asarray([k.pt for k in keypoints], dtype=np.float32).reshape(-1, 2)
-    return Features(xy, np.asarray(desc, dtype=np.uint8))
+    attrs = np.asarray([(k.size, k.angle, k.response, k.octave, k.class_id) for k in keypoints],
+                       dtype=np.float32).reshape(-1, 5)
+    return Features(xy, np.asarray(desc, dtype=np.uint8), attrs)
+
+
+def _yaml(matrices: dict[str, NDArray[np.float32]]) -> bytes:
+    """An OpenCV YAML file of float32 matrices (``cv2.FileStorage``, in memory)."""
+    fs = cv2.FileStorage("", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY
+                         | cv2.FILE_STORAGE_FORMAT_YAML)
+    for name, m in matrices.items():
+        fs.write(name, np.ascontiguousarray(m, dtype=np.float32))
+    return str(fs.releaseAndGetString()).encode()
+
+
+def _read_yaml(data: bytes, names: tuple[str, ...], cols: tuple[int, ...]
+               ) -> list[NDArray[np.float32]]:
+    """The named float32 matrices of an OpenCV YAML file (empty where a matrix has no rows)."""
+    try:
+        fs = cv2.FileStorage(data.decode(), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+    except (cv2.error, UnicodeDecodeError, SystemError) as exc:  # OpenCV's parse error
+        raise GisthomingError(f"a bearnav map file is not OpenCV YAML: {exc}") from None
+    out = []
+    for name, c in zip(names, cols, strict=True):
+        node = fs.getNode(name)
+        if node.empty():
+            raise GisthomingError(f"a bearnav map file lacks {name!r}")
+        m = node.mat()
+        m = np.zeros((0, c), np.float32) if m is None else np.asarray(m, np.float32)
+        if m.ndim != 2 or m.shape[1] != c:
+            raise GisthomingError(f"a bearnav map file's {name!r} has shape {m.shape}, not "
+                                  f"(n, {c})")
+        out.append(m)
+    fs.release()
+    return out
+
+
+def map_yaml(f: Features) -> bytes:
+    """One map image's file: its keypoints (n, 7) and descriptors (n, 32) as float32 YAML."""
+    keypoints = np.column_stack([f.xy, f.attributes]) if len(f.xy) else np.zeros((0, 7))
+    return _yaml({"Keypoints": keypoints.astype(np.float32),
+                  "Descriptors": f.descriptors.astype(np.float32)})
+
+
+def path_from_yaml(data: bytes) -> FloatArray:
+    """The path profile of a route's ``Path`` file: (F, 3) distance, forward speed, turn rate."""
+    try:
+        fs = cv2.FileStorage(data.decode(), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+    except (cv2.error, UnicodeDecodeError, SystemError) as exc:
+        raise GisthomingError(f"a bearnav path profile is not OpenCV YAML: {exc}") from None
+    m = fs.getNode("Path").mat()
+    fs.release()
+    if m is None or m.size % 4:
+        raise GisthomingError("a bearnav path profile is not rows of 4 numbers")
+    return np.asarray(m, np.float32).reshape(-1, 4)[:, :3].copy()
+
+
+def map_from_yaml(data: bytes) -> Features:
+    """The features of :func:`map_yaml`'s file."""
+    keypoints, desc = _read_yaml(data, ("Keypoints", "Descriptors"), (7, 32))
+    if len(keypoints) != len(desc):
+        raise GisthomingError(f"a bearnav map file has {len(keypoints)} keypoints and "
+                              f"{len(desc)} descriptors")
+    return Features(keypoints[:, :2].copy(), np.clip(desc, 0, 255).astype(np.uint8),
+                    keypoints[:, 2:].copy())
 
 
 def displacements(reference: Features, query: Features, height: int) -> NDArray[np.float64]:
@@ -153,34 +235,47 @@ class BearnavRoute:
         return float(self.profile[-1, 0])
 
     def to_bytes(self) -> bytes:
-        """The map as a compressed ``.npz`` archive (the size Bearnav's map would need)."""
-        counts = np.asarray([len(m.xy) for m in self.maps], dtype=np.int64)
+        """The map as Bearnav stores it: a YAML file per map image and the path profile."""
+        files = [map_yaml(m) for m in self.maps]
+        flipper = np.zeros((len(self.profile), 1), np.float32)
+        path = _yaml({"Path": np.column_stack([self.profile, flipper]).reshape(1, -1)})
         arrays: dict[str, NDArray[Any]] = {
-            "counts": counts,
-            "xy": np.concatenate([m.xy for m in self.maps]).astype(np.float32),
-            "descriptors": np.concatenate([m.descriptors for m in self.maps]),
+            "maps": np.frombuffer(b"".join(files), dtype=np.uint8),
+            "map_ends": np.cumsum([len(f) for f in files]).astype(np.int64),
             "map_m": self.map_m.astype(np.float32),
-            "profile": self.profile.astype(np.float32),
+            "path": np.frombuffer(path, dtype=np.uint8),
             "size": np.asarray(self.size, dtype=np.int64),
         }
-        return pack(self.method, self.settings, arrays, compressed=True)
+        return pack(self.method, self.settings, arrays)
+
+    def compact_bytes(self) -> int:
+        """Bytes of the same map as compressed binary arrays.
+
+        Float32 positions, 32-byte descriptors and float32 velocities: what a leaner format
+        than Bearnav's would need.
+        """
+        arrays: dict[str, NDArray[Any]] = {
+            "xy": np.concatenate([m.xy for m in self.maps]),
+            "descriptors": np.concatenate([m.descriptors for m in self.maps]),
+            "counts": np.asarray([len(m.xy) for m in self.maps], dtype=np.int64),
+            "map_m": self.map_m.astype(np.float32), "profile": self.profile,
+        }
+        return len(pack(self.method, {}, arrays, compressed=True))
 
     @classmethod
     def from_arrays(cls, settings: dict[str, Any], arrays: dict[str, NDArray[Any]]
                     ) -> BearnavRoute:
         """The route of :meth:`to_bytes`'s archive."""
         try:
-            counts = arrays["counts"]
-            ends = np.cumsum(counts)
-            starts = ends - counts
-            xy, desc = arrays["xy"], arrays["descriptors"]
-            maps = [Features(xy[a:b], desc[a:b]) for a, b in zip(starts, ends, strict=True)]
+            buf, ends = arrays["maps"].tobytes(), arrays["map_ends"].tolist()
+            starts = [0, *ends[:-1]]
+            maps = [map_from_yaml(buf[a:b]) for a, b in zip(starts, ends, strict=True)]
             route = cls(maps, np.asarray(arrays["map_m"], dtype=np.float64),
-                        np.asarray(arrays["profile"], dtype=np.float32),
+                        path_from_yaml(arrays["path"].tobytes()),
                         (int(arrays["size"][0]), int(arrays["size"][1])), settings)
         except (KeyError, IndexError, ValueError) as exc:
             raise GisthomingError(f"a bearnav route archive is damaged: {exc}") from None
-        if not maps or route.profile.ndim != 2 or route.profile.shape[1] != 3:
+        if not maps or len(maps) != route.map_m.size or len(route.profile) == 0:
             raise GisthomingError("a bearnav route archive has no map images or no velocities")
         return route
 

@@ -363,6 +363,9 @@ def run_experiment(
     }
     if taught.baseline is not None:
         settings["baseline"] = unpack(taught.baseline)[1]
+        compact = getattr(load(taught.baseline), "compact_bytes", None)
+        if compact is not None:  # bearnav: its map in a leaner format than its own
+            settings["baseline_compact_bytes"] = compact()
     return Report(
         scenario=teach_scene.name, ending=ending, teach=taught, trials=results,
         summary=summarize([t.score for t in results]),

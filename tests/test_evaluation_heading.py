@@ -261,10 +261,13 @@ def test_stromovka(shared_dir: Callable[..., Path], capsys: pytest.CaptureFixtur
         assert 0.0 <= m["error_rate"] <= 1.0
         assert m["n_pairs"] == 101
     rate = {k: v["error_rate"] for k, v in data["methods"].items()}
-    # Measured: 10.9 % (thesis 46.5 %, orb-histogram 48.5 %, ncc-thumbnail 60.4 %).
+    # Measured: 10.9 % (thesis 46.5 %, orb-histogram 48.5 %, ncc-thumbnail 60.4 %,
+    # matsumoto-template 34.7 %, mutual-information 26.7 %).
     assert rate["gisthoming"] <= 0.15
     for other in ("gisthoming-thesis", "gisthoming-cosine", "orb-histogram", "ncc-thumbnail"):
         assert rate["gisthoming"] < rate[other] - 0.2, other
+    for other in ("matsumoto-template", "mutual-information"):
+        assert rate["gisthoming"] < rate[other] - 0.1, other
     with capsys.disabled():
         rows = [
             f"{k:18s} {100 * v['error_rate']:5.1f} %  {v['median_abs_error_px']:6.1f} px"

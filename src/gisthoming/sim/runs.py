@@ -483,8 +483,7 @@ def repeat_trial(
     tc = trial or TrialConfig()
     rng = np.random.default_rng((seed, index + 1))
     path = Polyline(taught.trajectory)
-    lateral = float(rng.uniform(-tc.lateral_offset_m, tc.lateral_offset_m))
-    yaw = math.radians(float(rng.uniform(-tc.heading_offset_deg, tc.heading_offset_deg)))
+    lateral, yaw = start_offset(tc, rng)
     # A separate stream for the lost-robot draws, so that the other draws stay the same.
     lost_rng = np.random.default_rng((seed, index + 1, 1))
     origin = Pose(*taught.trajectory[0])
@@ -588,8 +587,7 @@ def repeat_baseline_trial(
                          "anywhere")
     rng = np.random.default_rng((seed, index + 1))
     path = Polyline(taught.trajectory)
-    lateral = float(rng.uniform(-tc.lateral_offset_m, tc.lateral_offset_m))
-    yaw = math.radians(float(rng.uniform(-tc.heading_offset_deg, tc.heading_offset_deg)))
+    lateral, yaw = start_offset(tc, rng)
     start = offset_pose(Pose(*taught.trajectory[0]), lateral, yaw)
     drive = DiffDrive(start, tc.drive, rng)
     method = load(taught.baseline)
@@ -635,6 +633,16 @@ def repeat_baseline_trial(
                  np.asarray(heading), collisions, timing, actions, None)
 
 
+def start_offset(trial: TrialConfig, rng: np.random.Generator) -> tuple[float, float]:
+    """A start's lateral offset (m) and yaw offset (rad).
+
+    Drawn uniformly within the trial's limits: two draws of ``rng``, in that order.
+    """
+    lateral = float(rng.uniform(-trial.lateral_offset_m, trial.lateral_offset_m))
+    yaw = math.radians(float(rng.uniform(-trial.heading_offset_deg, trial.heading_offset_deg)))
+    return lateral, yaw
+
+
 def pose_at(trajectory: FloatArray, arc: FloatArray, along: float) -> Pose:
     """The taught pose ``along`` metres along the taught path (interpolated; clipped).
 
@@ -666,8 +674,7 @@ def kidnap_pose(kidnap: Kidnap, path: Polyline, trajectory: FloatArray, along: f
     if not 0.0 <= target <= 0.9 * path.length:
         target = along - sign * by
     target = min(max(0.0, target), 0.9 * path.length)
-    lateral = float(rng.uniform(-trial.lateral_offset_m, trial.lateral_offset_m))
-    yaw = math.radians(float(rng.uniform(-trial.heading_offset_deg, trial.heading_offset_deg)))
+    lateral, yaw = start_offset(trial, rng)
     return target - along, offset_pose(pose_at(trajectory, path.arc, target), lateral, yaw)
 
 

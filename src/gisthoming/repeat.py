@@ -577,9 +577,7 @@ class Repeater:
             # While lost, the belief goes where the search's best place is (its own evidence
             # is what failed); it places the robot within that place.
             if reloc.state is State.LOST:
-                place = reloc.index.segment_of(belief.place)
-                if abs(answer.segment - place) > reloc.search.exclude:
-                    self._seed(answer.segment)
+                self._seed(answer.segment)
         before = list(self.segments)
         # 1. The thesis's window search of every path's current keyframe, and their fusion.
         keyframe_searches = self.heading.keyframe_searches(maps, before)

@@ -66,6 +66,37 @@ def test_fast_matches_exact_on_synthetic(
         _assert_fast_matches_exact(fast, exact, image)
 
 
+@pytest.mark.parametrize(("size", "stride"), [((600, 200), (4, 4)), ((600, 200), (8, 4)),
+                                             ((320, 120), (2, 6))])
+def test_fast_responses_are_the_full_responses_sampled(
+    size: tuple[int, int], stride: tuple[int, int]
+) -> None:
+    """The folded half spectrum gives |response| at every stride-th padded pixel, exactly."""
+    from scipy.fft import fft2, ifft2
+
+    from gisthoming.gabor import gabor_bank
+    from gisthoming.gist import prefilter
+
+    image, gist = ImageConfig(width=size[0], height=size[1]), GistConfig(stride=stride)
+    ex = GistExtractor(image, gist, size[1])
+    rng = np.random.default_rng(5)
+    working = cv2.GaussianBlur(rng.uniform(0, 255, (size[1], size[0])).astype(np.float32),
+                               (0, 0), 1.5)
+    fast = ex.responses(working)
+    assert fast is not None
+    pre = prefilter(working, gist.prefilter_fc, fast=True)
+    assert pre is not None
+    hp, wp = ex.padded
+    padded = cv2.copyMakeBorder(pre, ex.pad_y, hp - size[1] - ex.pad_y, ex.pad_x,
+                                wp - size[0] - ex.pad_x, cv2.BORDER_REFLECT)
+    bank = gabor_bank(gist.orientations, ex.padded)
+    bank[bank <= gist.support_threshold] = 0.0  # the fast mode's support
+    full = np.abs(ifft2(fft2(padded.astype(np.float64))[None] * bank, axes=(-2, -1)))
+    sampled = full[:, :: stride[0], :: stride[1]] * (stride[0] * stride[1])
+    assert fast.shape == sampled.shape
+    assert np.abs(fast - sampled).max() <= 1e-4 * sampled.max()
+
+
 @pytest.mark.parametrize("mode", ["fast", "exact"])
 @pytest.mark.parametrize("window_width", [300, 250, 97])
 def test_similarity_curve_is_brute_force_cosine(

@@ -10,10 +10,14 @@ The spectrum of the padded image is multiplied by the transfer function only ins
 filter's support (``G > support_threshold``), and the product is folded (summed modulo the
 grid size) onto a grid ``stride = (sy, sx)`` times coarser. The inverse FFT of that
 small grid gives the response at every ``sy``-th row and ``sx``-th column exactly (folding is
-the frequency-domain image of subsampling); its magnitude is unaffected by the phase ramps
-that the choice of frequency origin introduces. Cell means are then means over those samples
-(each sample standing for its ``sy x sx`` block). Cost: one forward FFT, a multiply over each
-filter's support, and small inverse FFTs, instead of one full-size inverse FFT per filter.
+the frequency-domain image of subsampling). Cell means are then means over those samples
+(each sample standing for its ``sy x sx`` block). The image is real, so only half its spectrum
+is computed (``rfft2``); the other half is the complex conjugate, mirrored. Multiplying,
+mirroring and folding are linear in the real and imaginary parts of that half spectrum, so
+all filters' folded grids are one sparse matrix-vector product (built once per extractor).
+Cost: one real forward FFT, that product, and small inverse FFTs, instead of one full-size
+inverse FFT per filter. The pooling that follows (row bands, then the integral along x at
+every pixel edge) is two small dense matrix products.
 
 ``mode = "exact"`` is the straightforward implementation: one full-size complex inverse FFT
 per filter and every pixel averaged. It is the benchmark reference and a check.
@@ -29,11 +33,11 @@ L2-normalised. A blank (constant) image gives an all-zero descriptor.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import scipy.fft
+import scipy.sparse
 from numpy.typing import NDArray
 
 from gisthoming.config import GistConfig, ImageConfig
@@ -129,20 +133,6 @@ def _coverage(edges: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[n
     return np.asarray(np.clip(b - a, 0.0, None), dtype=np.float64)
 
 
-@dataclass(frozen=True)
-class _Band:
-    """The part of the spectrum one filter needs: a block of the centred spectrum.
-
-    ``pieces`` lists, for each tile of the sample grid that the block overlaps, the block
-    rows/columns that fold onto the grid's ``[0:h, 0:w]``.
-    """
-
-    rows: slice
-    cols: slice
-    weights: FloatArray  # (n_rows, n_cols) transfer function on the block
-    pieces: tuple[tuple[slice, slice, int, int], ...]
-
-
 class GistExtractor:
     """Computes :class:`GistMaps` of working images for one configuration.
 
@@ -179,17 +169,12 @@ class GistExtractor:
             _fast_length(self.width + 2 * self.pad_x, sx),
         )
         self.grid = (self.padded[0] // sy, self.padded[1] // sx)
-        yy, xx = np.indices(self.padded)
-        self._checker = np.where((yy + xx) % 2 == 0, 1.0, -1.0).astype(np.float32)
         bank = gabor_bank(gist.orientations, self.padded)
-        # Scratch buffer of the folded spectra (so an extractor is not thread-safe).
-        self._folded = np.empty((gist.n_filters, *self.grid) if self.fast else (0, 0, 0),
-                                dtype=np.complex64)
         if self.fast:
-            self._bands = [self._band(np.fft.fftshift(g)) for g in bank]
+            self._fold: scipy.sparse.csr_array | None = self._folding(bank)
             self._bank = None
         else:
-            self._bands = []
+            self._fold = None
             self._bank = bank
         # Row bands of the window, as weights over sample rows (each sample row stands for
         # ``s`` pixel rows centred on it).
@@ -203,34 +188,53 @@ class GistExtractor:
             _coverage(edges, band_lo, band_hi) / (window_height / n_rows)
         ).astype(np.float32)  # (R, grid_rows)
         # Integral along x at every integer pixel edge 0..W: linear interpolation of the
-        # cumulative sum at the sample edges (exact for samples standing for sx-wide blocks).
+        # cumulative sum at the sample edges (exact for samples standing for sx-wide blocks),
+        # from column 0, as one matrix over the samples: integral = rows @ _columns.
         xs = np.arange(self.grid[1]) * sx - self.pad_x + 0.5
         x0 = xs[0] - sx / 2.0
         pos = (np.arange(self.width + 1, dtype=np.float64) - x0) / sx  # in sample units
-        self._col_index = np.floor(pos).astype(np.int64)
-        self._col_frac = (pos - self._col_index).astype(np.float32)
-        self._col_scale = np.float32(sx)
+        index = np.floor(pos).astype(np.int64)
+        frac = pos - index
+        interp = np.zeros((self.grid[1] + 1, self.width + 1))  # cumulative sum -> pixel edges
+        np.add.at(interp, (index, np.arange(self.width + 1)), 1.0 - frac)
+        np.add.at(interp, (index + 1, np.arange(self.width + 1)), frac)
+        interp -= interp[:, :1]
+        cumulative = sx * np.triu(np.ones((self.grid[1], self.grid[1] + 1)), k=1)
+        self._columns = (cumulative @ interp).astype(np.float32)  # (grid_cols, W + 1)
         if self.fast:  # the IFFT of the folded grid is (sy * sx) times the true response
             self._row_weights /= np.float32(sy * sx)
 
-    def _band(self, g_shifted: NDArray[np.float32]) -> _Band:
+    def _folding(self, bank: NDArray[np.float32]) -> scipy.sparse.csr_array:
+        """The sparse matrix from the half spectrum to every filter's folded grid.
+
+        Input: ``rfft2`` of the padded image, as interleaved float32 (re, im) pairs (shape
+        ``2 * rows * (cols // 2 + 1)``). Output: the folded spectra of all filters, interleaved
+        the same way (shape ``2 * n_filters * grid_rows * grid_cols``). Coefficient ``(r, c)``
+        of filter ``k`` inside its support adds ``G_k(r, c) X(r, c)`` to bin ``(r mod gh, c mod
+        gw)`` of grid ``k``; where ``c`` lies in the half ``rfft2`` leaves out, ``X(r, c)`` is the
+        conjugate of ``X(-r, -c)``.
+        """
+        hp, wp = self.padded
         gh, gw = self.grid
-        support = g_shifted > self.gist.support_threshold
-        rows = np.flatnonzero(support.any(axis=1))
-        cols = np.flatnonzero(support.any(axis=0))
-        if rows.size == 0:  # a filter entirely below threshold: keep its peak bin
-            r, c = np.unravel_index(int(np.argmax(g_shifted)), g_shifted.shape)
-            rows, cols = np.array([r]), np.array([c])
-        r0, r1 = int(rows[0]), int(rows[-1]) + 1
-        c0, c1 = int(cols[0]), int(cols[-1]) + 1
-        block = g_shifted[r0:r1, c0:c1].copy()
-        block[block <= self.gist.support_threshold] = 0.0
-        pieces = []
-        for i in range(0, r1 - r0, gh):
-            for j in range(0, c1 - c0, gw):
-                h, w = min(gh, r1 - r0 - i), min(gw, c1 - c0 - j)
-                pieces.append((slice(i, i + h), slice(j, j + w), h, w))
-        return _Band(slice(r0, r1), slice(c0, c1), block.astype(np.float32), tuple(pieces))
+        half = wp // 2 + 1
+        out_rows, in_cols, values = [], [], []
+        for k, g in enumerate(bank):
+            r, c = np.nonzero(g > self.gist.support_threshold)
+            if r.size == 0:  # a filter entirely below threshold: keep its peak bin
+                r, c = (np.array([v]) for v in np.unravel_index(int(np.argmax(g)), g.shape))
+            weight = g[r, c].astype(np.float64)
+            target = k * gh * gw + (r % gh) * gw + (c % gw)
+            kept = c < half
+            source = np.where(kept, r * half + c, ((-r) % hp) * half + (wp - c) % wp)
+            out_rows += [2 * target, 2 * target + 1]
+            in_cols += [2 * source, 2 * source + 1]
+            values += [weight, np.where(kept, weight, -weight)]  # conj: the imaginary part flips
+        shape = (2 * len(bank) * gh * gw, 2 * hp * half)
+        matrix = scipy.sparse.coo_array(
+            (np.concatenate(values), (np.concatenate(out_rows), np.concatenate(in_cols))),
+            shape=shape,
+        ).tocsr()  # sums duplicates
+        return scipy.sparse.csr_array(matrix.astype(np.float32))
 
     def responses(self, working: FloatArray) -> FloatArray | None:
         """Response magnitudes on the sample grid.
@@ -260,23 +264,9 @@ class GistExtractor:
             spectrum = scipy.fft.fft2(padded, workers=1).astype(np.complex64)
             z = scipy.fft.ifft2(spectrum[None] * self._bank, axes=(-2, -1), workers=1)
             return np.asarray(np.abs(z), dtype=np.float32)
-        # Modulating by (-1)^(x+y) centres the spectrum (an fftshift without the copy).
-        spectrum = scipy.fft.fft2(padded * self._checker, workers=1)
-        folded = self._folded
-        for k, band in enumerate(self._bands):
-            prod = spectrum[band.rows, band.cols] * band.weights
-            out = folded[k]
-            first = True
-            for rs, cs, h, w in band.pieces:
-                if first and (h, w) == out.shape:
-                    out[...] = prod[rs, cs]
-                elif first:
-                    out.fill(0)
-                    out[:h, :w] = prod[rs, cs]
-                else:
-                    out[:h, :w] += prod[rs, cs]
-                first = False
-        z = scipy.fft.ifft2(folded, axes=(-2, -1), workers=1)
+        half = scipy.fft.rfft2(padded, workers=1)  # complex64, shape (hp, wp // 2 + 1)
+        folded = (self._fold @ half.view(np.float32).ravel()).view(np.complex64)
+        z = scipy.fft.ifft2(folded.reshape(-1, *self.grid), axes=(-2, -1), workers=1)
         return np.asarray(np.abs(z), dtype=np.float32)
 
     def maps(self, working: FloatArray) -> GistMaps:
@@ -287,10 +277,5 @@ class GistExtractor:
             integral = np.zeros((self.gist.n_filters, n_rows, self.width + 1), np.float32)
             return GistMaps(integral, self.gist.grid, blank=True)
         rows = np.matmul(self._row_weights, mag)  # (F, R, grid_cols)
-        cum = np.zeros((*rows.shape[:2], rows.shape[2] + 1), dtype=np.float32)
-        np.cumsum(rows, axis=2, out=cum[:, :, 1:])
-        cum *= self._col_scale
-        lo = cum[:, :, self._col_index]
-        integral = lo + self._col_frac * (cum[:, :, self._col_index + 1] - lo)
-        integral -= integral[:, :, :1]  # integral from column 0
-        return GistMaps(np.ascontiguousarray(integral), self.gist.grid, blank=False)
+        integral = np.matmul(rows, self._columns)  # (F, R, W + 1)
+        return GistMaps(integral, self.gist.grid, blank=False)

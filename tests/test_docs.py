@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import json
 import os
 import re
 import sys
@@ -122,3 +123,27 @@ def test_relative_links_resolve(page: str) -> None:
         if anchor and linked.suffix == ".md":
             assert anchor in _anchors(linked.read_text(encoding="utf-8")), (
                 f"{page} links to {target}#{anchor}, which has no such heading")
+
+
+def test_endings_grid_runs_simulate_commands_and_tabulates_their_summaries(
+    tmp_path: Path,
+) -> None:
+    """tools/endings_grid.py: every cell is a valid ``simulate`` command; the table reads them."""
+    from gisthoming.cli import build_parser
+
+    grid = _tool("endings_grid")
+    rows = grid.cells(["hallway", "atrium"], ["wall", "camera"])
+    assert rows == [("hallway", "wall"), ("hallway", "camera"), ("atrium", "open")]
+    parser = build_parser()
+    for scenario, ending in rows:
+        args = parser.parse_args(grid.command(scenario, ending, 7, 20)[3:])
+        assert (args.seed, args.trials, args.json) == (7, 20, True)
+        assert args.camera_only == (ending == "camera")
+        assert args.ending == (ending if ending == "wall" else None)
+        assert (args.world is None) == (scenario != "atrium")
+    summary = {"successes": 19, "trials": 20, "goal_error_m": 0.0312, "finish_short_max_m": -0.2}
+    (tmp_path / "hallway_wall_s7.json").write_text(json.dumps(summary))
+    (tmp_path / "hallway_camera_s7.json").write_text("")  # a run still writing its file
+    table = grid.table(tmp_path, rows, [7, 1]).splitlines()
+    assert table[2] == "| `hallway` | wall | 19/20, 0.031 m, -0.20 m |  |"
+    assert table[3] == "| `hallway` | camera |  |  |"

@@ -87,7 +87,11 @@ def table(folder: Path, rows: list[tuple[str, str]], seeds: list[int]) -> str:
             if not _done(f):
                 cols.append("")
                 continue
-            d = json.loads(f.read_text())
+            try:
+                d = json.loads(f.read_text())
+            except (OSError, ValueError):
+                cols.append("unreadable")
+                continue
             short = d.get("finish_short_max_m")
             short_txt = "" if short is None else f", {short:.2f} m"
             cols.append(f"{d['successes']}/{d['trials']}, {d['goal_error_m']:.3f} m{short_txt}")
@@ -105,6 +109,8 @@ def main() -> int:
     ap.add_argument("--endings", nargs="+", default=["wall", "doorway", "open"])
     ap.add_argument("--table-only", action="store_true", help="print the table of what exists")
     args = ap.parse_args()
+    if args.folder.exists() and not args.folder.is_dir():
+        ap.error(f"{args.folder} is not a folder")
     rows = cells(args.scenarios, args.endings)
     if not args.table_only:
         run(args.folder, rows, args.seeds, args.trials)

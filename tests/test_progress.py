@@ -543,3 +543,35 @@ def test_the_final_approach_counts_down_the_distance_driven(
     rep.reset()
     assert loc.approach is None
 
+
+
+def test_pace_belief_finishes_where_the_views_fit_the_last_frame(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """A route taught with stamps but no speed, repeated up to 12 frames before its end and
+    then from its end: once the views have fitted one of its last taught frames best for
+    ``END_VIEWS`` frames in a row (half the belief near the end), the repeat is finished,
+    before the pace belief itself gets there; without the final approach it finishes later."""
+    from gisthoming.localize import END_VIEWS
+
+    teach_run, _ = synthetic_runs
+    n = len(teach_run.frames)
+    teacher = Teacher()
+    for k, image in enumerate(teach_run.frames):
+        teacher.add(image, timestamp=0.1 * k)
+    route = teacher.finish()
+    taught = list(range(n - 12)) + [n - 1] * 12
+    finished = {}
+    for approach in (0.3, 0.0):
+        rep = Repeater(route, control=ControlConfig(approach_m=approach))
+        loc = rep.localizer
+        assert isinstance(loc, BeliefLocalizer) and loc.estimates_pace
+        for j, k in enumerate(taught):
+            result = rep.step(teach_run.frames[k], stamp=0.1 * j)
+            rep.sent(rep.config.control.forward_speed)
+            if result.finished:
+                finished[approach] = (j, loc.place, loc._views_at_end)
+                break
+    j, place, views = finished[0.3]
+    assert views == END_VIEWS and place < n - 2  # by the views, the belief not yet there
+    assert finished[0.0][0] > j

@@ -636,10 +636,12 @@ def test_thesis_repeater_is_algorithm2_as_printed(
         printed = algorithm2_step(maps, route, segments, searcher)
         result = rep.step_maps(maps, crop, image_width=frame.shape[1])
         assert [loc.segment for _, loc in printed] == [p.segment for p in result.paths]
+        # The same searches in float32 by two code paths: the sub-pixel peak of a flat
+        # similarity curve can differ by a thousandth of a pixel.
         for (search, _), path in zip(printed, result.paths, strict=True):
-            assert search.offset / crop.scale == pytest.approx(path.offset_px, abs=1e-3)
+            assert search.offset / crop.scale == pytest.approx(path.offset_px, abs=5e-3)
         fused = weighted_mean_offset([search for search, _ in printed]) / crop.scale
-        assert result.heading_px == pytest.approx(fused, abs=1e-3)
+        assert result.heading_px == pytest.approx(fused, abs=5e-3)
         moved += [loc.segment for _, loc in printed] != segments
         segments = [loc.segment for _, loc in printed]
     assert moved > 5

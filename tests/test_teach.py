@@ -16,11 +16,13 @@ from gisthoming.config import Config, TeachConfig
 from gisthoming.errors import ConfigError, FrameError, RouteError
 from gisthoming.gist import GistExtractor
 from gisthoming.preprocess import working_image
+from gisthoming.route import Route
 from gisthoming.synthetic import CorridorWorld, SyntheticRun, render
 from gisthoming.teach import Teacher, descriptor_angle, teach
 
 #: The angle rule alone: no shortest or longest segment.
-UNBOUNDED = Config().replace(**{"teach.segment_m": (0.0, 0.0), "teach.segment_frames": (0, 0)})
+UNBOUNDED = Config().replace(**{"teach.segment_m": (0.0, 0.0), "teach.segment_frames": (0, 0),
+                                "teach.closing_keyframe": False})
 
 
 def _blocks(scenes: Sequence[np.ndarray], lengths: Sequence[int], noise: float, seed: int = 0
@@ -216,7 +218,8 @@ def test_greedy_angle_rule(synthetic_runs: tuple[SyntheticRun, SyntheticRun]) ->
 def test_shared_segments_within_bounds(synthetic_runs: tuple[SyntheticRun, SyntheticRun]
                                        ) -> None:
     """The default: the paths cut together, on the mean of their angles, within the length
-    bounds (taught metres with speeds and stamps, frames without)."""
+    bounds (taught metres with speeds and stamps, frames without); the last frame starts a
+    segment of its own (the closing keyframe)."""
     run = synthetic_runs[0]
     cfg = Config()
     t = cfg.teach
@@ -234,8 +237,9 @@ def test_shared_segments_within_bounds(synthetic_runs: tuple[SyntheticRun, Synth
             if (angle > 0.12 and length >= bounds[0]) or (bounds[1] and length >= bounds[1]):
                 starts.append(i)
                 key = d
+        closing = [len(desc) - 1] if starts[-1] < len(desc) - 1 else []
         for path in route.paths:
-            np.testing.assert_array_equal(path.start_frames, starts)
+            np.testing.assert_array_equal(path.start_frames, starts + closing)
         if bounds[1]:
             assert np.diff([*starts, len(desc)]).max() <= bounds[1]
             assert np.diff(starts).min() >= bounds[0]
@@ -245,7 +249,7 @@ def test_shared_segments_within_bounds(synthetic_runs: tuple[SyntheticRun, Synth
         teacher.add(frame, timestamp=0.1 * k, forward_speed=0.5)  # 5 cm a frame
     starts_m = teacher.finish().paths[0].start_frames
     gaps = np.diff([*starts_m, len(run.frames)])
-    assert gaps[:-1].min() >= 4 and gaps.max() <= 10, gaps
+    assert gaps[:-2].min() >= 4 and gaps.max() <= 10 and gaps[-1] == 1, gaps
 
 
 def test_descriptor_angle() -> None:
@@ -301,12 +305,67 @@ def test_view_yaw_follows_the_camera_yaw(
     assert 0.7 < scale < 1.3
 
 
+@pytest.mark.parametrize("recorded", [True, False])
+def test_a_keyframe_turn_no_robot_makes_is_not_taken(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun], recorded: bool,
+) -> None:
+    """A keyframe whose view jumps by 0.3 rad (a search across a segment's change of view that
+    matched the wrong part of a bland view measures such turns) keeps the predicted yaw: the
+    last frame's, turned on by the recorded turn rate where the route has one; with
+    ``teach.yaw_step_rad = 0`` it is taken. The same jump inside a segment is taken: the
+    repeat's search against that keyframe there measures it again."""
+    from gisthoming.localize import px_per_radian
+
+    frames = synthetic_runs[0].frames[:12]
+    width = frames[0].shape[1]
+    shift = round(0.3 / math.radians(60.0) * width)
+    jumped = 6
+
+    def taught(step: float, in_segment: bool = False) -> Route:
+        # A segment starts at the jumped frame (its longest length reached there), or, inside
+        # a segment, none before frame 20.
+        bounds = {"teach.segment_m": (0.0, 0.17), "teach.segment_frames": (0, jumped)}
+        if in_segment:
+            bounds = {"teach.segment_m": (5.0, 10.0), "teach.segment_frames": (20, 60)}
+        config = Config().replace(**{"teach.yaw_step_rad": step, **bounds})
+        teacher = Teacher(config)
+        for k, frame in enumerate(frames):
+            image = np.roll(frame, shift, axis=1) if k == jumped else frame
+            motion = {"forward_speed": 0.3, "turn_rate": 0.1} if recorded else {}
+            teacher.add(image, timestamp=0.1 * k, **motion)
+        return teacher.finish()
+
+    def step_at(route: Route) -> float:
+        assert route.view_yaw_px is not None
+        return float(route.view_yaw_px[jumped] - route.view_yaw_px[jumped - 1])
+
+    px = px_per_radian(Config().image.width, Config().control.hfov_deg)
+    turn = 0.1 * 0.1 * px if recorded else 0.0  # predicted px per frame
+    free, gated = taught(0.0), taught(0.2)
+    assert all(jumped in p.start_frames for p in gated.paths)  # the jump starts a segment
+    assert abs(step_at(free)) > 0.25 * px
+    assert step_at(gated) == pytest.approx(turn, abs=1e-3)
+    assert gated.metadata["rotation_measures_held"] >= 1
+    assert "rotation_measures_held" in free.metadata
+    # The frames before the jump are measured alike.
+    assert free.view_yaw_px is not None and gated.view_yaw_px is not None
+    np.testing.assert_array_equal(free.view_yaw_px[:jumped], gated.view_yaw_px[:jumped])
+    # Inside a segment the measure is taken.
+    inside = taught(0.2, in_segment=True)
+    assert all(jumped not in p.start_frames for p in inside.paths)
+    assert abs(step_at(inside)) > 0.25 * px
+    assert step_at(inside) == pytest.approx(step_at(taught(0.0, in_segment=True)))
+    assert inside.metadata["rotation_measures_held"] == 0
+
+
 def test_frame_contrast_is_the_keyframe_search_on_each_frame(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:
     """Each taught frame keeps how decisive its segment keyframe's search was on it: the
-    keyframe's own contrast at the segment's first frame, mostly less further on."""
-    route = teach(synthetic_runs[0].frames, Config())
+    keyframe's own contrast at the segment's first frame, mostly less further on (without
+    the closing keyframe, whose view, the route's last, is itself less decisive)."""
+    route = teach(synthetic_runs[0].frames,
+                  Config().replace(**{"teach.closing_keyframe": False}))
     for path in route.paths:
         fc = path.frame_contrast
         assert fc is not None and fc.shape == (route.n_frames,)
@@ -359,3 +418,30 @@ def test_view_turn_rates_give_the_repeat_its_turns(
     bare = no_stamps.finish()
     turn = view_turn_rate(bare, px)
     assert turn is not None and np.isnan(turn).all()
+
+
+def test_the_last_frame_is_the_closing_keyframe(
+    synthetic_runs: tuple[SyntheticRun, SyntheticRun],
+) -> None:
+    """By default the route's last frame starts a segment of its own: its keyframe, heading
+    template and contrast are that frame's; the segments before are those of the rule. The
+    thesis (and ``teach.closing_keyframe=false``) keeps the last frame in its segment."""
+    frames = synthetic_runs[0].frames
+    n = len(frames)
+    closed = teach(frames, Config())
+    plain = teach(frames, Config().replace(**{"teach.closing_keyframe": False}))
+    last = teach(frames[-1:], Config())  # the last frame alone: its own keyframe
+    for c, p, one in zip(closed.paths, plain.paths, last.paths, strict=True):
+        assert p.start_frames[-1] < n - 1  # the rule alone leaves it inside a segment
+        np.testing.assert_array_equal(c.start_frames, [*p.start_frames, n - 1])
+        assert c.frame_counts[-1] == 1 and c.frame_counts.sum() == n
+        assert c.frame_counts[-2] == p.frame_counts[-1] - 1
+        np.testing.assert_allclose(c.keyframes[-1], one.keyframes[0], rtol=1e-6)
+        assert c.heading_keyframes is not None and one.heading_keyframes is not None
+        np.testing.assert_allclose(c.heading_keyframes[-1], one.heading_keyframes[0],
+                                   rtol=1e-6)
+        assert c.contrast[-1] == pytest.approx(one.contrast[0], rel=1e-6)
+        assert c.frame_contrast is not None and c.frame_contrast[-1] == c.contrast[-1]
+        # Every segment before is the rule's.
+        np.testing.assert_array_equal(c.keyframes[:-1], p.keyframes)
+    assert Config().thesis().teach.closing_keyframe is False

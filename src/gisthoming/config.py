@@ -188,6 +188,14 @@ class TeachConfig:
     heading_columns: int = option(
         20, "columns of each segment's heading template, a finer gist of the keyframe's window "
             "for the heading search (0: none, the thesis)")
+    closing_keyframe: bool = option(
+        True, "the route's last frame starts a segment of its own: the view where the teach "
+              "run stopped is the last keyframe, which the final approach homes onto "
+              "(false: the thesis)")
+    yaw_step_rad: float = option(
+        0.2, "shared segments: a keyframe's rotation as its views measured it is not taken "
+             "where it differs by more than this (rad) from the turn predicted since the last "
+             "frame (0: always taken)")
 
     def heading_size(self, gist: GistConfig) -> int:
         """Length of one heading template (0 when ``heading_columns`` is 0)."""
@@ -229,6 +237,7 @@ class TeachConfig:
         if not 0.0 < self.threshold_rad < math.pi / 2:
             raise ConfigError(f"teach.threshold_rad must be in (0, pi/2), got {self.threshold_rad}")
         _boolean("teach.shared_segments", self.shared_segments)
+        _boolean("teach.closing_keyframe", self.closing_keyframe)
         lo, hi = self.segment_m if len(self.segment_m) == 2 else (-1.0, -1.0)
         if not (0 <= lo <= 1000 and 0 <= hi <= 1000 and (hi == 0 or lo <= hi)):
             raise ConfigError(f"teach.segment_m must be (shortest, longest) metres in 0..1000, "
@@ -244,6 +253,8 @@ class TeachConfig:
             raise ConfigError(
                 f"teach.storage must be float32, float16 or q8, got {self.storage!r}"
             )
+        if not (math.isfinite(self.yaw_step_rad) and 0 <= self.yaw_step_rad <= math.pi):
+            raise ConfigError(f"teach.yaw_step_rad must be in [0, pi], got {self.yaw_step_rad}")
         if self.heading_columns != 0 and not 2 <= self.heading_columns <= w:
             raise ConfigError(
                 f"teach.heading_columns must be 0 (none) or in [2, window width {w}], "
@@ -355,7 +366,9 @@ class ControlConfig:
     approach_m: float = option(
         0.3, "final approach: over the route's last this many metres (by the progress belief) "
              "the speed falls linearly to a quarter, and the distance driven counts down the "
-             "rest from where a sure belief entered them (0: full speed to the end, the thesis)")
+             "rest from where a sure belief entered them; a route without recorded motion is "
+             "finished there once the views fit its last frame best (0: full speed to the end, "
+             "the thesis)")
     integral_s: float = option(
         10.0, "integral time in s: a heading error that persists while driving (wheel slip, a "
               "turn the base does not make as taught) is summed and steered away over about "
@@ -546,6 +559,7 @@ THESIS_SETTINGS: dict[str, Any] = {
     "teach.segment_m": (0.0, 0.0),
     "teach.segment_frames": (0, 0),
     "teach.heading_columns": 0,
+    "teach.closing_keyframe": False,
     "repeat.localization": "algorithm2",
     "repeat.progress_belief": False,
     "repeat.heading_similarity": "cosine",

@@ -39,6 +39,13 @@ from gisthoming.route import PathModel, Route, frame_period, rotation_px
 FloatArray = NDArray[np.float32]
 IntArray = NDArray[np.int64]
 
+#: Frames in a row the views must fit one of the route's last ``END_SLACK + 1`` taught frames
+#: best for the pace belief to finish before its place reaches the end
+#: (:meth:`BeliefLocalizer.at_end`): the last frames of a teach run that slowed down to stop
+#: lie a centimetre or two apart, closer than the views tell apart.
+END_VIEWS = 2
+END_SLACK = 2
+
 
 @dataclass(frozen=True)
 class Localization:
@@ -364,9 +371,10 @@ class BeliefLocalizer:
         for a route that recorded no motion: the belief then spaces the frames one unit apart
         and estimates the pace (:func:`~gisthoming.progress.pace_filter`).
     approach_m : float
-        The final approach (``control.approach_m``, for a belief by distance): the route's
-        last metres, over which the distance driven also counts down to the end
-        (:meth:`at_end`; 0: the belief alone).
+        The final approach (``control.approach_m``): for a belief by distance the route's
+        last metres, over which the distance driven also counts down to the end; for the pace
+        belief those metres at the taught pace, where views that fit the last taught frames
+        best finish the route (:meth:`at_end`; 0: the belief alone).
     """
 
     def __init__(self, route: Route, scorer: CandidateScorer, repeat: RepeatConfig,
@@ -386,6 +394,14 @@ class BeliefLocalizer:
                                 f"{1 / r:.2g}x to {r:.3g}x estimated from the views")
         self._last_stamp: float | None = None
         self._centre = route.n_paths // 2
+        #: The taught frame the views alone fit best at the last :meth:`localize` (among
+        #: those the belief holds), and for how many frames in a row that was one of the
+        #: route's last ones (:data:`END_SLACK`).
+        self.views_best = 0
+        self._views_at_end = 0
+        # The pace belief's view of the end: the last metres (``approach_m``) in taught
+        # frames at the taught pace (see :meth:`at_end`).
+        self._end_zone_m = float(approach_m) if distance is None else 0.0
         #: The taught frame the paths answered with at the last :meth:`localize` (the median
         #: of the belief's most probable window).
         self.place = 0
@@ -405,6 +421,7 @@ class BeliefLocalizer:
         self._last_stamp = None
         self.place = self.filter.median
         self.approach = None
+        self._views_at_end = 0
 
     def seed(self, frames: tuple[int, int]) -> None:
         """Spread the belief evenly over taught frames ``[a, b)`` (a lost robot found there).
@@ -414,6 +431,7 @@ class BeliefLocalizer:
         self.filter.reset(frames)
         self.place = self.filter.median
         self.approach = None
+        self._views_at_end = 0
 
     def predict(self, motion: Motion, first_frame: bool) -> None:
         """Move the belief by the distance driven since the last frame.
@@ -488,6 +506,9 @@ class BeliefLocalizer:
             least = float(angle.min())
             ll += -(angle**2 - least**2) / (2 * max(self.spread, least) ** 2)
             scored.append(loc)
+        self.views_best = a + int(np.argmax(ll))
+        near = self.views_best >= len(filt) - 1 - END_SLACK
+        self._views_at_end = self._views_at_end + 1 if near else 0
         filt.update(ll / self.route.n_paths, a)
         bins = self.route.paths[self._centre].start_frames
         median = filt.window_median(bins, scorer.behind + scorer.ahead + 1)
@@ -527,7 +548,10 @@ class BeliefLocalizer:
         distance. For the pace belief (taught frames, no distances; no final approach) the
         distance is converted at the speed a route without recorded motion is repeated at its
         taught pace (``full_speed``, m/s) and the taught frame period, and is at least one
-        taught frame (the belief's resolution; without stamps, one frame).
+        taught frame (the belief's resolution; without stamps, one frame); with stamps it is
+        also finished where the views fit one of the last :data:`END_SLACK` + 1 taught frames
+        best for :data:`END_VIEWS` frames in a row while half the belief lies within
+        ``approach_m`` of the end.
         """
         last = len(self.filter) - 1
         if not self.estimates_pace:
@@ -537,14 +561,25 @@ class BeliefLocalizer:
                         or (driven is not None and driven <= distance_m))
         per_frame = full_speed * self._frame_period
         frames = max(1.0, distance_m / per_frame if per_frame > 0 else 0.0)
-        return bool(self.place >= last - frames)
+        if self.place >= last - frames:
+            return True
+        # Where the teach run slowed down towards its end, its last frames lie closer
+        # together than the taught pace says, and the belief, moving at that pace, falls
+        # behind the robot there. The views still tell: finished where they fit one of the
+        # last taught frames best for END_VIEWS frames in a row while most of the belief lies
+        # within the last ``approach_m`` (at the taught pace) of the end.
+        if self._views_at_end < END_VIEWS or per_frame <= 0 or self._end_zone_m <= 0:
+            return False
+        zone = max(1, math.ceil(self._end_zone_m / per_frame))
+        return bool(self.filter.belief[max(0, last + 1 - zone):].sum() >= 0.5)
 
     def remaining_m(self, full_speed: float) -> float | None:
         """Taught metres from :attr:`place` to the route's end.
 
         In the final approach the fewer of those and :meth:`approach_left_m`. For the pace
-        belief, taught frames at ``full_speed`` (m/s) times the taught frame period; None
-        without stamps (the distance is not known).
+        belief, taught frames at ``full_speed`` (m/s) times the taught frame period, from
+        :attr:`place` or the frame the views fit best (:attr:`views_best`), whichever is
+        further on; None without stamps (the distance is not known).
         """
         last = len(self.filter) - 1
         if not self.estimates_pace:
@@ -552,8 +587,11 @@ class BeliefLocalizer:
             left = float(s[last] - s[self.place])
             driven = self.approach_left_m()
             return left if driven is None else min(left, driven)
+        # The views run ahead of the pace belief where the teach run slowed down (see
+        # :meth:`at_end`): the robot slows down where they say the end is near.
         per_frame = full_speed * self._frame_period
-        return float((last - self.place) * per_frame) if per_frame > 0 else None
+        at = max(self.place, self.views_best)
+        return float((last - at) * per_frame) if per_frame > 0 else None
 
     @property
     def progress(self) -> float:
@@ -595,7 +633,7 @@ def make_localizer(route: Route, scorer: CandidateScorer, repeat: RepeatConfig,
         if distance is not None and distance.size == route.n_frames:
             return BeliefLocalizer(route, scorer, repeat, distance, approach_m)
         if distance is None:
-            return BeliefLocalizer(route, scorer, repeat, None)
+            return BeliefLocalizer(route, scorer, repeat, None, approach_m)
     return LocalWindow(route, scorer, recover=not repeat.algorithm2)
 
 

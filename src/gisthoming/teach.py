@@ -27,6 +27,12 @@ Departures from Algorithm 1 as printed, implementing what the text describes:
   belongs to exactly one segment and a segment always has at least one frame;
 * the last segment is closed (its eigensegment computed) when teaching ends.
 
+When teaching ends, the route's last frame starts a segment of its own
+(``teach.closing_keyframe``; improvement, off in the thesis): a route's last segment may have
+begun metres before the goal (a wall ahead changes the view's gist less than the threshold
+as it grows), and the heading between keyframes (:mod:`gisthoming.repeat`) then homes onto
+the view where the teach run stopped over the last segment.
+
 Blank (constant) frames carry no information and are skipped; their count is recorded.
 
 Besides the keyframe, each new segment stores its heading template (improvement,
@@ -188,6 +194,11 @@ class Teacher:
         # current keyframe's yaw (working px) and its paths' normalised heading templates.
         self._view_yaw: list[float] | None = [] if t.shared_segments else None
         self._key: tuple[float, FloatArray] | None = None
+        self._px_per_rad = self.config.image.width / math.radians(self.config.control.hfov_deg)
+        #: Keyframes whose measured rotation was not taken (``teach.yaw_step_rad``).
+        self.yaw_held = 0
+        # The last frame's gist maps and its paths' descriptors (``teach.closing_keyframe``).
+        self._last: tuple[GistMaps, list[FloatArray]] | None = None
 
     @property
     def n_frames(self) -> int:
@@ -225,7 +236,7 @@ class Teacher:
         self._advance_distance(timestamp, forward_speed)
         flags = self._new_segments(descriptors)
         if self._view_yaw is not None:
-            self._measure_yaw(maps, any(flags))
+            self._measure_yaw(maps, any(flags), timestamp)
         # Each path's keyframe search on this frame (max - min similarity), in one batch.
         contrast = [0.0] * len(self._paths)
         if self._paths[0].keyframes:
@@ -235,6 +246,7 @@ class Teacher:
         for p, d, new, c in zip(self._paths, descriptors, flags, contrast, strict=True):
             p.add(d, maps, self._n, new, c)
         self._motion.append((_nan(timestamp), _nan(forward_speed), _nan(turn_rate)))
+        self._last = (maps, descriptors)
         self._n += 1
         return TeachStep(self._n - 1, flags, False)
 
@@ -284,7 +296,7 @@ class Teacher:
                 self._seg_start_m[k] = self._distance
         return tuple(flags)
 
-    def _measure_yaw(self, maps: GistMaps, new_segment: bool) -> None:
+    def _measure_yaw(self, maps: GistMaps, new_segment: bool, timestamp: float | None) -> None:
         """How far this frame has turned from the first, as the views measure it (working px).
 
         The paths' heading search of the current segment's keyframe in this frame (normalised
@@ -294,6 +306,16 @@ class Teacher:
         keyframes, the measure does not drift from frame to frame, and it is what the repeat's
         search sees at the taught places, where a recorded turn rate is what the robot was
         told to do (see :func:`gisthoming.route.rotation_px`).
+
+        A keyframe's measure spans its whole segment's change of view, and every frame of
+        the next segment is anchored to it; across a bland view (an empty hall filling the
+        window in a turn) the search can match the wrong part and measure a turn no robot
+        makes between two frames. A keyframe's measure further than ``teach.yaw_step_rad``
+        from the predicted one (the last frame's yaw, turned on by the recorded turn rate
+        where the route records one) is not taken; the keyframe keeps the prediction
+        (:attr:`yaw_held`). The other frames' measures are kept however they jump: each is
+        the search the repeat makes against the same keyframe at that place, so a wrong match
+        there (a blank wall close up) is made again in the repeat and cancels.
         """
         assert self._view_yaw is not None
         gist = self.config.gist
@@ -304,11 +326,46 @@ class Teacher:
             searches = search_headings(maps, list(self._key[1]), list(self.windows),
                                        similarity="normalized", columns=cols, transformed=True)
             found = combine_searches(searches)
-            yaw = self._key[0] + found.offset if found.weight > 0 else self._view_yaw[-1]
+            predicted = self._view_yaw[-1] + self._predicted_turn(timestamp)
+            yaw = self._key[0] + found.offset if found.weight > 0 else predicted
+            gate = self.config.teach.yaw_step_rad * self._px_per_rad
+            if new_segment and gate > 0 and abs(yaw - predicted) > gate:
+                yaw = predicted
+                self.yaw_held += 1
         self._view_yaw.append(yaw)
         if self._key is None or new_segment:
             views = np.stack([maps.descriptor(w.left, w.width, cols) for w in self.windows])
             self._key = (yaw, normalize_descriptors(views, gist.n_filters, cols, gist.grid[1]))
+
+    def _close_at_last_frame(self) -> None:
+        """Start a segment at the last frame added, in every path whose segment has others.
+
+        The frame's keyframe search of its own (its contrast) replaces the one against the
+        previous keyframe; its rotation was measured against that keyframe and anchors the
+        new one (:meth:`_measure_yaw`).
+        """
+        if self._last is None:
+            return
+        maps, descriptors = self._last
+        for p, d in zip(self._paths, descriptors, strict=True):
+            if len(p.current) >= 2:
+                p.current.pop()
+                p.frame_contrast.pop()
+                p.add(d, maps, self._n - 1, True)
+        self._last = None
+
+    def _predicted_turn(self, timestamp: float | None) -> float:
+        """The turn (working px) expected since the last frame.
+
+        The recorded turn rate over the time between the stamps where both frames have them,
+        else none.
+        """
+        if self._motion and timestamp is not None:
+            t, _, w = self._motion[-1]
+            if math.isfinite(t) and math.isfinite(w) and math.isfinite(timestamp) and (
+                    timestamp >= t):
+                return w * (timestamp - t) * self._px_per_rad
+        return 0.0
 
     @single_threaded
     def finish(self, metadata: dict[str, Any] | None = None) -> Route:
@@ -322,6 +379,8 @@ class Teacher:
         if self._n == 0:
             extra = f" ({self._blank} blank frames skipped)" if self._blank else ""
             raise RouteError(f"no usable frames to teach from{extra}")
+        if self.config.teach.closing_keyframe:
+            self._close_at_last_frame()
         dim = self.config.gist.size
         paths = tuple(
             p.build(off, dim)
@@ -333,6 +392,8 @@ class Teacher:
             "blank_frames_skipped": self._blank,
             "frames_of_other_size": self._sizes_differ,
         }
+        if self._view_yaw is not None:
+            meta["rotation_measures_held"] = self.yaw_held
         meta.update(metadata or {})
         assert self._input_size is not None
         return Route(

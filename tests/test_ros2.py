@@ -575,7 +575,10 @@ def test_teach_and_save_service_write_a_loadable_route(
     assert route.n_frames == len(frames) and route.segments == expected.segments
     assert f"{out.stat().st_size} bytes" in answer.message
     assert ", ".join(map(str, route.segments)) in answer.message
-    assert statuses[-1]["segments"] == list(route.segments)
+    # The saved route closes on the last frame's own keyframe (teach.closing_keyframe); the
+    # status counts the segments taught so far.
+    closing = 0 if statuses[-1]["new_segment"] else 1
+    assert [n + closing for n in statuses[-1]["segments"]] == list(route.segments)
     assert np.isfinite(route.motion.timestamps).all()  # header stamps kept
     # Nobody drove it by /cmd_vel: a camera-only route, repeated with the pace belief.
     assert np.isnan(route.motion.forward_speed).all() and Repeater(route).estimates_pace

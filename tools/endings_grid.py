@@ -66,8 +66,10 @@ def run(folder: Path, rows: list[tuple[str, str]], seeds: list[int], trials: int
         t0 = time.perf_counter()
         done = subprocess.run(command(s, e, seed, trials), capture_output=True, text=True,
                               env=env)
-        if done.returncode:
-            print(f"{s} {e} seed {seed} failed:\n{done.stderr.strip()}", file=sys.stderr)
+        # ``simulate`` exits with 1 where a trial failed: the cell's results are still there.
+        if done.returncode not in (0, 1) or not done.stdout.strip():
+            print(f"{s} {e} seed {seed} failed (exit status {done.returncode}):\n"
+                  f"{done.stderr.strip()}", file=sys.stderr)
             continue
         tmp = out.with_suffix(".part")
         tmp.write_text(done.stdout)

@@ -421,7 +421,7 @@ class BeliefLocalizer:
         self._last_stamp = None
         self.place = self.filter.median
         self.approach = None
-        self._views_at_end = 0
+        self.views_best, self._views_at_end = self.place, 0
 
     def seed(self, frames: tuple[int, int]) -> None:
         """Spread the belief evenly over taught frames ``[a, b)`` (a lost robot found there).
@@ -431,7 +431,7 @@ class BeliefLocalizer:
         self.filter.reset(frames)
         self.place = self.filter.median
         self.approach = None
-        self._views_at_end = 0
+        self.views_best, self._views_at_end = self.place, 0
 
     def predict(self, motion: Motion, first_frame: bool) -> None:
         """Move the belief by the distance driven since the last frame.

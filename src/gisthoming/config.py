@@ -367,8 +367,8 @@ class ControlConfig:
         0.3, "final approach: over the route's last this many metres (by the progress belief) "
              "the speed falls linearly to a quarter, and the distance driven counts down the "
              "rest from where a sure belief entered them; a route without recorded motion is "
-             "finished there once the views fit its last frame best (0: full speed to the end, "
-             "the thesis)")
+             "finished there once the views fit one of its last frames best (0: full speed to the "
+             "end, the thesis)")
     integral_s: float = option(
         10.0, "integral time in s: a heading error that persists while driving (wheel slip, a "
               "turn the base does not make as taught) is summed and steered away over about "

@@ -407,6 +407,23 @@ def test_repeat_config_thesis_and_safety(route: Path, folders: tuple[Path, Path]
     assert "fixed by the route" in refused.stderr and len(refused.stderr.splitlines()) == 1
 
 
+def test_repeat_search_speed_sets_the_lost_robots_creep() -> None:
+    import argparse
+
+    from gisthoming.cli import repeat_config
+    from gisthoming.config import Config
+    from gisthoming.errors import ConfigError
+
+    args = argparse.Namespace(thesis=False, config=None, gain=None, speed=None,
+                              max_angular=None, min_confidence=None, search_speed=0.1)
+    assert repeat_config(Config(), args).relocalize.search_speed == pytest.approx(0.1)
+    args.search_speed = None
+    assert repeat_config(Config(), args).relocalize.search_speed == 0.0
+    args.search_speed = -1.0
+    with pytest.raises(ConfigError, match=r"relocalize\.search_speed"):
+        repeat_config(Config(), args)
+
+
 @pytest.mark.parametrize(
     ("options", "expect"),
     [

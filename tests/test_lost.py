@@ -7,7 +7,7 @@ import pytest
 
 from gisthoming.config import Config, RelocalizeConfig, SafetyConfig
 from gisthoming.loop import Action, RobotLoop
-from gisthoming.lost import LostMonitor, State
+from gisthoming.lost import CREEP_FIT, LostMonitor, State
 from gisthoming.relocalize import RouteIndex, SearchAnswer, SequenceSearch
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
@@ -181,10 +181,38 @@ def test_the_loop_holds_a_lost_robot_or_turns_it_on_the_spot(
             assert step.command.angular == 0.0
 
 
+def test_a_lost_robot_creeps_on_only_where_the_views_fit_the_route(
+        moving_route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
+    # A margin no place can reach: the robot stays lost whatever it sees.
+    cfg = RelocalizeConfig(search_speed=0.1, margin=100.0)
+    rep = Repeater(moving_route, relocalize=cfg)
+    loop = RobotLoop(rep, SafetyConfig(min_confidence=0.0, min_structure=0.0))
+    rep.relocalize()
+    step = loop.step(synthetic_runs[1].frames[10], stamp=0.0)
+    assert step.action is Action.LOST and rep.relocalizer is not None
+    assert rep.relocalizer.answer is not None and rep.relocalizer.answer.score >= CREEP_FIT
+    assert step.command.linear == pytest.approx(0.1)
+    assert abs(step.command.angular) <= rep.config.control.max_angular
+    # Views that fit no place of the route: it stands.
+    noise = np.random.default_rng(0).integers(0, 256, synthetic_runs[1].frames[10].shape,
+                                              dtype=np.uint8)
+    rep.relocalize()
+    step = loop.step(noise, stamp=0.1)
+    assert step.action is Action.LOST and rep.relocalizer.answer.score < CREEP_FIT
+    assert step.command.linear == 0.0
+    # Off by default: a lost robot stands still.
+    still = Repeater(moving_route, relocalize=RelocalizeConfig(margin=100.0))
+    still.relocalize()
+    step = RobotLoop(still, SafetyConfig(min_confidence=0.0)).step(synthetic_runs[1].frames[10],
+                                                                  stamp=0.0)
+    assert step.action is Action.LOST and step.command.linear == 0.0
+
+
 def test_relocalize_settings_are_checked() -> None:
     from gisthoming.errors import ConfigError
 
     for key, bad in (("relocalize.margin", 0.0), ("relocalize.memory_frames", 0.5),
-                     ("relocalize.lost_frames", 0), ("relocalize.search_turn", -1.0)):
+                     ("relocalize.lost_frames", 0), ("relocalize.search_turn", -1.0),
+                     ("relocalize.search_speed", -0.1)):
         with pytest.raises(ConfigError, match=key):
             Config().replace(**{key: bad})

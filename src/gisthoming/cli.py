@@ -113,8 +113,10 @@ def repeat_config(route_config: Config, args: argparse.Namespace) -> Config:
     """The configuration ``repeat`` runs with: the route's, changed by the options.
 
     ``--thesis`` takes the thesis's repeat and control settings; ``--config FILE.json`` may set
-    the ``repeat``, ``control`` and ``safety`` sections (the others are fixed by the route);
-    ``--gain``, ``--speed``, ``--max-angular`` and ``--min-confidence`` come last.
+    the ``repeat``, ``control``, ``safety`` and ``relocalize`` sections (the others are fixed
+    by the route);
+    ``--gain``, ``--speed``, ``--max-angular``, ``--min-confidence`` and ``--search-speed``
+    come last.
     """
     from gisthoming.commandline import read_config_file
     from gisthoming.config import REPEAT_SECTIONS, THESIS_SETTINGS, Config
@@ -142,6 +144,7 @@ def repeat_config(route_config: Config, args: argparse.Namespace) -> Config:
         "control.forward_speed": args.speed,
         "control.max_angular": args.max_angular,
         "safety.min_confidence": args.min_confidence,
+        "relocalize.search_speed": getattr(args, "search_speed", None),
     }
     changes = {k: v for k, v in overrides.items() if v is not None}
     return cfg.replace(**changes) if changes else cfg
@@ -565,6 +568,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="anywhere: the frames may begin anywhere along the route; the robot "
                    "stands until the whole-route search finds the place (default: at the "
                    "route's start, or --start-segment)")
+    r.add_argument("--search-speed", type=float, metavar="M/S",
+                   help="a lost robot creeps on at this speed where its views fit the route, "
+                   "to see views that tell look-alike places apart "
+                   "(relocalize.search_speed; default 0: it stands)")
     r.add_argument("--start-segment", type=int, default=0, metavar="N",
                    help="the frames begin at segment N of the route (default 0)")
     r.add_argument("--video", metavar="FILE.mp4",

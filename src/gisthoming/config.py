@@ -447,6 +447,9 @@ class RelocalizeConfig:
                                     "before the robot goes on")
     search_turn: float = option(0.0, "rad/s the robot turns on the spot while lost (0: it "
                                      "stands still)")
+    search_speed: float = option(0.0, "m/s the robot creeps forward while lost, steered by the "
+                                      "views' heading at the search's best place, where the "
+                                      "views fit the route there (0: it stands still)")
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -465,6 +468,9 @@ class RelocalizeConfig:
         if not (math.isfinite(self.search_turn) and 0 <= self.search_turn <= 10):
             raise ConfigError(f"relocalize.search_turn must be in [0, 10] rad/s, got "
                               f"{self.search_turn}")
+        if not (math.isfinite(self.search_speed) and 0 <= self.search_speed <= 10):
+            raise ConfigError(f"relocalize.search_speed must be in [0, 10] m/s, got "
+                              f"{self.search_speed}")
 
 
 SECTIONS: dict[str, type[Any]] = {

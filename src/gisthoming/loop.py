@@ -16,8 +16,8 @@ action         when                                                             
                ``safety.min_structure``); the Repeater does not use it
 ``blank``      the frame carries no information (constant: black, covered)      zero
 ``lost``       confidence below ``safety.min_confidence``, or the Repeater's        zero (or the
-               localization state is ``lost`` (:mod:`gisthoming.lost`: the views  search turn)
-               say the robot is not where its belief is, and no place on the
+               localization state is ``lost`` (:mod:`gisthoming.lost`: the views  search turn,
+               say the robot is not where its belief is, and no place on the     or creep)
                route stands out yet)
 ``relocal-     the Repeater found a place on the route and confirms it           zero
 izing``        (``relocalizing``)
@@ -440,7 +440,7 @@ class RobotLoop:
               truth_pose: NDArray[np.float64] | None, reason: str = "") -> LoopStep:
         command = STOP if action.stops or result is None else result.command
         if action is Action.LOST and result is not None and result.state == "lost":
-            command = result.command  # zero, or the search turn on the spot
+            command = result.command  # zero, the search turn on the spot, or the creep
         if self.replay:
             if self.repeater.estimates_pace:
                 self.repeater.sent(self.repeater.config.control.forward_speed)

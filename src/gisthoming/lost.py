@@ -17,7 +17,9 @@ state             when                                                        th
                   ``relocalize.lost_frames`` frames in a row
 ``lost``          it did for ``lost_frames`` frames (or the repeat started     stops (or turns
                   anywhere, or a relocalization was asked for), and no place   on the spot at
-                  on the route stands out by the margin yet                    ``search_turn``)
+                  on the route stands out by the margin yet                    ``search_turn``,
+                                                                               or creeps on at
+                                                                               ``search_speed``)
 ``relocalizing``  a place stands out: the belief is seeded there and must     stops
                   agree with the search for ``relocalize.confirm_frames``
                   frames (while the robot moves, frames in which the place
@@ -48,6 +50,12 @@ from gisthoming.gistmaps import GistMaps
 from gisthoming.heading import Window
 from gisthoming.relocalize import RouteIndex, SearchAnswer, SequenceSearch
 from gisthoming.route import Route
+
+#: The fit (see :meth:`~gisthoming.relocalize.RouteIndex.fit`) the search's best place must
+#: have for a lost robot to creep on (``relocalize.search_speed``): the views look like the
+#: route there, clearly better than a typical place on it, even if they look as much like
+#: another place.
+CREEP_FIT = 0.3
 
 #: Horizontal shifts of the paths' windows at which the views are scored, as fractions of a
 #: window's width (the robot's heading is not known when it is lost).
@@ -227,6 +235,22 @@ class Relocalizer:
         self.answer = self.search.update(self.index.fit(views), travelled)
         self._moved = travelled > 0
         return self.answer
+
+    def creep_speed(self) -> float:
+        """The forward speed (m/s) of a lost robot (0 unless ``search_speed`` is set).
+
+        ``search_speed`` where the search's best place fits the views by at least
+        :data:`CREEP_FIT`, else 0.
+
+        Views that alias between places of the route fit each of them well, so they steer a
+        robot along the route wherever on it it is; driving on shows it new views, one of
+        which may tell the places apart, where a robot standing still sees the same view
+        for ever. Views that fit nowhere (an obstacle, a place off the route) stop it.
+        """
+        speed = self.config.search_speed
+        if speed <= 0 or self.state is not State.LOST or self.answer is None:
+            return 0.0
+        return speed if self.answer.score >= CREEP_FIT else 0.0
 
     def decide(self, place: int, window: tuple[int, int]) -> Decision:
         """The monitor's decision.

@@ -561,6 +561,20 @@ class Repeater:
                 return float(fc[belief.place])
         return float(path.contrast[segment])
 
+    def _search_command(self, heading_rad: float) -> Command:
+        """What a lost robot is sent (zero by default: it stands still).
+
+        A creep at ``relocalize.search_speed``, steered by the heading at the search's best
+        place (:meth:`Relocalizer.creep_speed`), or a turn on the spot at ``search_turn``.
+        """
+        rcfg = self.config.relocalize
+        speed = 0.0 if self.relocalizer is None else self.relocalizer.creep_speed()
+        if speed > 0 and math.isfinite(heading_rad):
+            creep = dataclasses.replace(self.config.control, forward_speed=speed,
+                                        feedforward=False, approach_m=0.0)
+            return steer(heading_rad, creep)
+        return Command(0.0, rcfg.search_turn)
+
     def _answer(self, maps: GistMaps, crop: Crop, image_width: int, dt: float = 0.0
                 ) -> RepeatResult:
         """Steps 1-5 of :meth:`step` after the belief's prediction: search, localize, steer.
@@ -652,7 +666,7 @@ class Repeater:
         command = steer(heading_rad, ccfg, stop=stop, curvature=curvature,
                         remaining_m=remaining, integral_rad=self._integral)
         if state is State.LOST and not self.finished:
-            command = Command(0.0, self.config.relocalize.search_turn)
+            command = self._search_command(heading_rad)
         self._last_speed = float(command.linear)
         segs = sorted(r.segment for r in paths)
         result = RepeatResult(

@@ -118,6 +118,10 @@ def add_subcommand(sub: Any) -> None:
     s.add_argument("--start", choices=("start", "anywhere"), default="start",
                    help="anywhere: start each trial at a random place along the route, the robot "
                    "not told where (default: at the route's start)")
+    s.add_argument("--search-speed", type=float, metavar="M/S",
+                   help="a lost robot creeps on at this speed where its views fit the route, "
+                   "to see views that tell look-alike places apart "
+                   "(relocalize.search_speed; default 0: it stands)")
     s.add_argument("--width", type=int, default=640, help="camera width in px (default 640)")
     s.add_argument("--height", type=int, default=480, help="camera height in px (default 480)")
     s.add_argument("--hfov", type=float, default=60.0, metavar="DEG",
@@ -267,6 +271,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         changes["teach.path_offsets"] = args.paths
     if args.threshold is not None:
         changes["teach.threshold_rad"] = args.threshold
+    if args.search_speed is not None:
+        changes["relocalize.search_speed"] = args.search_speed
     base = config_from_args(argparse.Namespace(config=args.config))
     config = base.replace(**changes) if changes else base
     method = "thesis" if args.thesis else args.method

@@ -482,6 +482,10 @@ class GisthomingNode(Node):
         assert result is not None
         if step.action is Action.FINISHED:
             log.info(f"route finished at frame {result.frame}: stopping")
+        elif step.action is Action.LOST and result.state == "lost":
+            doing = (f"creeping on at {step.command.linear:g} m/s" if step.command.linear > 0
+                     else "stopping")
+            log.warning(f"{step.reason or 'lost'}: {doing}")
         elif step.action is Action.LOST:
             log.warning(
                 f"lost (confidence {result.confidence:.2f} < {self.min_confidence}): stopping"
@@ -557,8 +561,10 @@ class GisthomingNode(Node):
                                 "route is repeated without the progress belief")
         else:
             response.success = True
-            response.message = ("lost: searching the whole route; the robot stands until the "
-                                "place is found and confirmed")
+            speed = self.repeater.config.relocalize.search_speed
+            doing = ("creeps on where its views fit the route" if speed > 0 else "stands")
+            response.message = (f"lost: searching the whole route; the robot {doing} until "
+                                "the place is found and confirmed")
         self.get_logger().info(f"relocalize: {response.message}")
         return response
 

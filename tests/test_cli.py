@@ -223,7 +223,7 @@ def test_teach_prints_segments_and_bytes(
     assert len(segments) == 3 and all(1 <= s <= N_FRAMES for s in segments)
     wrote = next(line for line in text.splitlines() if line.startswith("wrote "))
     assert f"wrote {out}: {out.stat().st_size} bytes" in wrote
-    assert "(3 paths, q8)" in wrote
+    assert "(3 paths, q4)" in wrote
     assert result.stderr == ""  # -q: no progress bar
     assert listing(out.parent) == ["r.route"]  # no temporary file left next to it
 
@@ -233,9 +233,10 @@ def test_info_text(route: Path, default_info: dict[str, Any]) -> None:
     assert text.startswith(f"route {route}\n")
     assert f"({N_FRAMES} frames, 320x240)" in text
     assert "paths           3 (window centres at -75, 0, 75 px)" in text
-    assert f"{route.stat().st_size} bytes" in text and "(q8)" in text
+    assert f"{route.stat().st_size} bytes" in text and "(q4)" in text
     assert "segments        " + ", ".join(map(str, default_info["segments"])) in text
-    assert "heading         templates of 20 columns, 1600 floats" in text
+    assert ("heading         templates of 12 columns, 960 floats, one per segment for all "
+            "paths; keyframes pooled from them") in text
     assert "motion          not recorded" in text
 
 
@@ -253,7 +254,8 @@ def test_info_json(
     assert info["bytes_per_segment"] == pytest.approx(info["bytes"] / (sum(segments) / 3))
     assert info["n_frames"] == N_FRAMES and info["input_size"] == [320, 240]
     assert info["path_offsets_px"] == [-75, 0, 75]
-    assert info["storage"] == "q8" and info["motion_known"] is False
+    assert info["storage"] == "q4" and info["motion_known"] is False
+    assert info["layout"]["heading"] == "union" and info["layout"]["keyframes"] == "union"
     assert info["metadata"]["source"].startswith("image folder ")
 
 
@@ -427,6 +429,7 @@ def test_repeat_search_speed_sets_the_lost_robots_creep() -> None:
 @pytest.mark.parametrize(
     ("options", "expect"),
     [
+        (["--storage", "q8"], {"storage": "q8"}),
         (["--storage", "float16"], {"storage": "float16"}),
         (["--storage", "float32"], {"storage": "float32"}),
         (["--paths=-100,0,100"], {"path_offsets_px": [-100, 0, 100], "paths": 3}),
@@ -434,7 +437,7 @@ def test_repeat_search_speed_sets_the_lost_robots_creep() -> None:
         (["--threshold", "0.3"], {"threshold_rad": 0.3}),
         (["--components", "1"], {"n_components": 1}),
     ],
-    ids=["float16", "float32", "paths-eq", "one-path", "threshold", "components"],
+    ids=["q8", "float16", "float32", "paths-eq", "one-path", "threshold", "components"],
 )
 def test_teach_options_change_info(
     options: list[str], expect: dict[str, Any], folders: tuple[Path, Path],
@@ -451,9 +454,10 @@ def test_teach_options_change_info(
     assert info["bytes"] == out.stat().st_size
     assert f"({info['paths']} paths, {info['storage']})" in result.stdout
     default_bytes = default_info["bytes"]
-    if "storage" in expect:  # q8 is the default; float16 is larger, float32 larger still
+    if "storage" in expect:  # q4 is the default; q8 is larger, float16 and float32 larger still
         assert teach_cfg["storage"] == expect["storage"]
-        assert info["bytes"] > (2.5 if expect["storage"] == "float32" else 1.4) * default_bytes
+        larger = {"q8": 1.4, "float16": 2.5, "float32": 5.0}[expect["storage"]]
+        assert info["bytes"] > larger * default_bytes
     if "threshold_rad" in expect:  # a coarser threshold makes fewer, longer segments
         assert all(s < d for s, d in zip(info["segments"], default_info["segments"], strict=True))
     if "n_components" in expect:
@@ -701,13 +705,13 @@ def bad_routes(route: Path, folders: tuple[Path, Path],
     (root / "truncated.route").write_bytes(data[: len(data) // 2])
     (root / "image.route").write_bytes((folders[0] / "frame_0.png").read_bytes())
     rebuild_route(route, root / "current.route")
-    rebuild_route(route, root / "v5.route", format_version=5)
+    rebuild_route(route, root / "v6.route", format_version=6)
     return {
         "missing": root / "missing.route",
         "truncated": root / "truncated.route",
         "image": root / "image.route",
         "current": root / "current.route",
-        "v5": root / "v5.route",
+        "v6": root / "v6.route",
     }
 
 
@@ -725,7 +729,7 @@ def test_rebuilt_route_with_the_current_format_version_still_loads(
         ("missing", "no such route file"),
         ("truncated", "truncated or corrupt"),
         ("image", "not a gisthoming route file"),
-        ("v5", "upgrade gisthoming"),
+        ("v6", "upgrade gisthoming"),
     ],
 )
 def test_bad_route_files(
@@ -739,8 +743,8 @@ def test_bad_route_files(
     run = run_cli if case == "truncated" else functools.partial(run_main, capsys)
     line = assert_user_error(run(*args), mentions=mentions)
     assert str(path) in line
-    if case == "v5":
-        assert "format version 5" in line
+    if case == "v6":
+        assert "format version 6" in line
     assert listing(tmp_path) == []  # no log written
 
 
@@ -955,7 +959,7 @@ def test_help_texts_are_plain_text() -> None:
     [
         (["bench"], ["ms", "one thread", "reference"]),
         (["info"], ["motion", "size per segment"]),
-        (["teach"], ["(default 0.25)", "(default 2)", "(default q8)", "(default -75,0,75"]),
+        (["teach"], ["(default 0.25)", "(default 2)", "(default q4)", "(default -75,0,75"]),
         (["evaluate"], ["localization", "heading"]),
         (["simulate"], ["goal (default 0.5)", "taught path (default 1.0)", "exit status"]),
         (["demo"], ["(default turn)", "(default gisthoming-demo)"]),

@@ -42,8 +42,8 @@ def test_defaults_are_table_4_1() -> None:
 def test_heading_defaults_are_the_improvements() -> None:
     """The heading defaults depart from the thesis; its settings remain selectable."""
     c = Config()
-    assert c.teach.heading_columns == 20
-    assert c.teach.heading_size(c.gist) == 20 * 20 * 4
+    assert c.teach.heading_columns == 12
+    assert c.teach.heading_size(c.gist) == 20 * 12 * 4
     assert c.repeat.fusion == "combined"
     assert c.repeat.heading_similarity == "normalized"
     assert c.repeat.localization == "aligned" and c.repeat.progress_belief

@@ -167,7 +167,7 @@ def test_config_sets_what_the_gisthoming_methods_start_from(
         capsys.readouterr()
         runs[name] = json.loads(out.read_text())
     default, keyframe = runs["default"], runs["keyframe"]
-    assert default["settings"]["config"]["teach"]["heading_columns"] == 20
+    assert default["settings"]["config"]["teach"]["heading_columns"] == 12
     assert keyframe["settings"]["config"]["teach"]["heading_columns"] == 0
     # Without heading templates the default method searches with the keyframes, as the
     # gisthoming-keyframe variant of the default run does.

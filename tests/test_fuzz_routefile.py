@@ -191,7 +191,7 @@ def small_route(storage: str, heading_columns: int, seed: int) -> Route:
                  motion=motion, metadata={"source": "fuzz", "skipped": [1, 2]})
 
 
-BASES = [("float32", 20), ("float16", 20), ("q8", 20), ("float16", 0), ("q8", 0)]
+BASES = [("float32", 20), ("float16", 20), ("q8", 20), ("q4", 20), ("float16", 0), ("q8", 0)]
 
 
 class Bases(list[dict[str, bytes]]):

@@ -380,7 +380,7 @@ def test_route_without_heading_templates(synthetic_runs: tuple[SyntheticRun, Syn
     assert all(p.heading_keyframes is None for p in plain.paths)
     full = teach(frames)
     assert all(
-        p.heading_keyframes is not None and p.heading_keyframes.shape == (p.n_segments, 1600)
+        p.heading_keyframes is not None and p.heading_keyframes.shape == (p.n_segments, 960)
         for p in full.paths
     )
     repeat = synthetic_runs[1].frames[::4]

@@ -176,17 +176,24 @@ def test_q8_round_trip(tmp_path: Path) -> None:
         np.testing.assert_array_equal(pb.start_frames, pa.start_frames)
 
 
-def test_q8_error_is_at_most_half_a_step(tmp_path: Path) -> None:
-    route = make_route("q8", seed=3)
+@pytest.mark.parametrize(("storage", "levels"), [("q8", 255), ("q4", 15)])
+def test_quantised_error_is_at_most_half_a_step(tmp_path: Path, storage: str, levels: int
+                                                ) -> None:
+    route = make_route(storage, seed=3)
     rf.save_route(route, tmp_path / "r.route")
     loaded = rf.load_route(tmp_path / "r.route")
+    half = levels // 2
     for pa, pb in zip(route.paths, loaded.paths, strict=True):
         for name in ("keyframes", "means", "heading_keyframes"):
             a, b = getattr(pa, name), getattr(pb, name)
-            step = (a.max(axis=1) - a.min(axis=1)) / 255
-            assert np.all(np.abs(a - b).max(axis=1) <= step * 0.501 + 1e-7), name
-        step = np.abs(pa.components).max(axis=2) / 127
+            step = (a.max(axis=1) - a.min(axis=1)) / levels
+            err = np.abs(a - b).max(axis=1)
+            assert np.all(err <= step * 0.501 + 1e-7), name
+            assert np.all(err >= step * 0.2), name  # as coarse as it says: not stored finer
+        step = np.abs(pa.components).max(axis=2) / half
         assert np.all(np.abs(pa.components - pb.components).max(axis=2) <= step * 0.501 + 1e-7)
+        grid = pb.components[:-1] / np.abs(pb.components[:-1]).max(axis=2, keepdims=True) * half
+        assert np.abs(grid - np.rint(grid)).max() < 1e-3  # on the grid of 2 * half + 1 levels
 
 
 def test_config_metadata_and_motion_round_trip(saved: tuple[Route, Path]) -> None:
@@ -218,7 +225,7 @@ def test_file_is_readable_without_gisthoming(saved: tuple[Route, Path]) -> None:
         assert zf.namelist()[0] == "gisthoming-route.json"
         assert all(i.compress_type == zipfile.ZIP_DEFLATED for i in zf.infolist())
         header = json.loads(zf.read("gisthoming-route.json"))
-        assert header["format"] == "gisthoming-route" and header["format_version"] == 4
+        assert header["format"] == "gisthoming-route" and header["format_version"] == 5
         assert header["header_sha256"] == canonical_sha(header)
         assert header["created"].endswith("Z")
         assert [p["n_segments"] for p in header["paths"]] == list(SEGMENTS)
@@ -230,22 +237,29 @@ def test_file_is_readable_without_gisthoming(saved: tuple[Route, Path]) -> None:
         np.testing.assert_array_equal(kf, route.paths[1].keyframes)
         hk = np.load(io.BytesIO(zf.read("path2/heading_keyframes.npy")))
         np.testing.assert_array_equal(hk, route.paths[2].heading_keyframes)
-        assert hk.shape == (6, 20 * 20 * 4)
+        assert hk.shape == (6, 20 * 12 * 4)
         assert np.load(io.BytesIO(zf.read("path0/start_frames.npy"))).dtype == np.int32
 
 
-def test_q8_file_layout(tmp_path: Path) -> None:
-    rf.save_route(make_route("q8"), tmp_path / "r.route")
+@pytest.mark.parametrize(("q", "top"), [("q8", 255), ("q4", 15)])
+def test_quantised_file_layout(tmp_path: Path, q: str, top: int) -> None:
+    rf.save_route(make_route(q), tmp_path / "r.route")
     arrays = rf.read_header(tmp_path / "r.route")["arrays"]
     assert arrays["path0/keyframes"]["dtype"] == "uint8"
-    assert arrays["path0/keyframes"]["encoding"] == "q8"
-    assert arrays["path2/keyframes_q8_params"]["shape"] == [6, 2]
+    assert arrays["path0/keyframes"]["encoding"] == q
+    assert arrays[f"path2/keyframes_{q}_params"]["shape"] == [6, 2]
     assert arrays["path2/heading_keyframes"]["dtype"] == "uint8"
-    assert arrays["path2/heading_keyframes"]["shape"] == [6, 1600]
-    assert arrays["path2/heading_keyframes_q8_params"]["shape"] == [6, 2]
+    assert arrays["path2/heading_keyframes"]["shape"] == [6, 960]
+    assert arrays[f"path2/heading_keyframes_{q}_params"]["shape"] == [6, 2]
     assert arrays["path1/components"]["dtype"] == "int8"
-    assert arrays["path1/components_q8_scale"]["shape"] == [7, 2]
-    assert arrays["path1/components_q8_scale"]["encoding"] == "raw"
+    assert arrays[f"path1/components_{q}_scale"]["shape"] == [7, 2]
+    assert arrays[f"path1/components_{q}_scale"]["encoding"] == "raw"
+    assert not any("_q8_" in n for n in arrays) if q == "q4" else True
+    with zipfile.ZipFile(tmp_path / "r.route") as zf:
+        codes = np.load(io.BytesIO(zf.read("path0/keyframes.npy")), allow_pickle=False)
+        signed = np.load(io.BytesIO(zf.read("path1/components.npy")), allow_pickle=False)
+    assert codes.max() == top and codes.min() == 0
+    assert np.abs(signed).max() == top // 2
     assert arrays["path1/eigenvalues"]["dtype"] == "float32"
     assert arrays["path1/eigenvalues"]["encoding"] == "raw"
     assert arrays["motion/timestamps"]["dtype"] == "float64"
@@ -254,7 +268,7 @@ def test_q8_file_layout(tmp_path: Path) -> None:
 
 def test_bytes_returned_and_size_report(tmp_path: Path) -> None:
     sizes = {}
-    for storage in ("float32", "float16", "q8"):
+    for storage in ("float32", "float16", "q8", "q4"):
         route = make_route(storage)
         path = tmp_path / f"{storage}.route"
         n = rf.save_route(route, path)
@@ -269,7 +283,7 @@ def test_bytes_returned_and_size_report(tmp_path: Path) -> None:
             "bytes_per_path_segment": n / 18,
             "storage": storage,
         }
-    assert sizes["q8"] < sizes["float16"] < sizes["float32"]
+    assert sizes["q4"] < sizes["q8"] < sizes["float16"] < sizes["float32"]
 
 
 def test_save_replaces_an_existing_file(saved: tuple[Route, Path]) -> None:
@@ -425,7 +439,8 @@ def test_reads_format_version_3(tmp_path: Path, synthetic_runs: Any) -> None:
     corrupt."""
     from gisthoming.teach import teach
 
-    route = teach(synthetic_runs[0].frames[:20], Config())
+    # Keyframes stored per path, as every version before 5 stores them.
+    route = teach(synthetic_runs[0].frames[:20], Config().replace(**{"teach.heading_columns": 20}))
     assert route.view_yaw_px is not None
     src = tmp_path / "new.route"
     rf.save_route(route, src)
@@ -444,9 +459,19 @@ def test_reads_format_version_3(tmp_path: Path, synthetic_runs: Any) -> None:
     assert not any(n.endswith("frame_contrast") for n in names)
 
     def to_v3(h: dict[str, Any]) -> None:
+        to_v4(h)
         h["format_version"] = 3
         del h["layout"]["view_yaw"]
         del h["layout"]["frame_contrast"]
+
+    def to_v4(h: dict[str, Any]) -> None:  # version 4: no q4 storage, every keyframe stored
+        h["format_version"] = 4
+        del h["layout"]["keyframes"]
+
+    assert rf.read_header(src)["layout"]["keyframes"] == "per_path"
+    v4 = tmp_path / "v4.route"
+    edit_header(src, v4, to_v4)
+    assert_paths_close(rf.load_route(v4), rf.load_route(src), atol=0)
 
     old = tmp_path / "v3.route"
     edit_header(plain, old, to_v3)
@@ -477,10 +502,10 @@ def test_a_file_without_the_relocalize_section_loads_with_its_defaults(
 
 def test_newer_format_version(saved: tuple[Route, Path]) -> None:
     _, path = saved
-    bad = path.with_name("v5.route")
-    edit_header(path, bad, lambda h: h.update(format_version=5))
+    bad = path.with_name("v6.route")
+    edit_header(path, bad, lambda h: h.update(format_version=6))
     err = assert_load_fails(bad, "newer")
-    assert "format version 5; this one reads 4" in str(err) and "upgrade" in str(err)
+    assert "format version 6; this one reads 5" in str(err) and "upgrade" in str(err)
     with pytest.raises(RouteFileError, match="newer"):
         rf.read_header(bad)
 
@@ -1006,36 +1031,121 @@ def test_unwritable_folder_error_names_the_target_and_folder(unwritable_folder: 
     assert ".tmp" not in message
 
 
-@pytest.mark.parametrize("storage", ["float32", "q8"])
+@pytest.mark.parametrize(("storage", "columns"),
+                         [("float32", 20), ("q8", 20), ("q4", 20), ("float32", 12), ("q4", 12)])
 def test_shared_segments_store_one_heading_template_per_segment(
-    tmp_path: Path, storage: str, synthetic_runs: Any
+    tmp_path: Path, storage: str, columns: int, synthetic_runs: Any
 ) -> None:
     """A route whose paths share their segments stores one heading template per segment for
-    the union of the paths' windows, and each taught frame's coefficients; both come back."""
+    the union of the paths' windows, and each taught frame's coefficients; both come back.
+    Where the templates' cells nest in the keyframes' (12 columns in 6), the keyframes are
+    not stored but pooled from the templates."""
     from gisthoming.gistmaps import normalize_descriptors
     from gisthoming.teach import teach
 
-    config = Config().replace(**{"teach.storage": storage})
+    config = Config().replace(**{"teach.storage": storage, "teach.heading_columns": columns})
     route = teach(synthetic_runs[0].frames, config)
     path = tmp_path / "shared.route"
     n_bytes = rf.save_route(route, path)
     header = rf.read_header(path)
-    assert header["layout"] == {"heading": "union", "union_columns": 30,
+    union_columns = columns * 3 // 2  # the windows 75 px = a quarter window apart
+    pooled = columns == 12
+    assert header["layout"] == {"heading": "union", "union_columns": union_columns,
                                 "frame_coefficients": True, "view_yaw": True,
-                                "frame_contrast": True}
+                                "frame_contrast": True,
+                                "keyframes": "union" if pooled else "per_path"}
     assert "heading/union" in header["arrays"]
     assert not any(name.endswith("heading_keyframes") for name in header["arrays"])
+    assert any(name.endswith("/keyframes") for name in header["arrays"]) is not pooled
     loaded = rf.load_route(path)
     g, c = config.gist, config.teach.heading_columns
-    tol = 1e-5 if storage == "float32" else 0.02
+    tol = {"float32": 1e-5, "q8": 0.02, "q4": 0.05}[storage]
     for a, b in zip(route.paths, loaded.paths, strict=True):
         assert a.heading_keyframes is not None and b.heading_keyframes is not None
         np.testing.assert_allclose(
             normalize_descriptors(b.heading_keyframes, g.n_filters, c, g.grid[1]),
             normalize_descriptors(a.heading_keyframes, g.n_filters, c, g.grid[1]), atol=tol)
         np.testing.assert_allclose(np.linalg.norm(b.heading_keyframes, axis=1), 1.0, atol=1e-5)
+        # The keyframes come back as taught: stored, or pooled from the templates.
+        np.testing.assert_allclose(b.keyframes, a.keyframes, atol=tol)
+        if pooled:  # (stored ones come back as decoded, not re-normalised)
+            np.testing.assert_allclose(np.linalg.norm(b.keyframes, axis=1), 1.0, atol=1e-5)
         assert a.frame_coefficients is not None and b.frame_coefficients is not None
         np.testing.assert_allclose(b.frame_coefficients, a.frame_coefficients, atol=2e-3)
     s = route.paths[0].n_segments
-    assert header["arrays"]["heading/union"]["shape"] == [s, g.n_filters * 30 * g.grid[1]]
+    assert header["arrays"]["heading/union"]["shape"] == [s, g.n_filters * union_columns
+                                                          * g.grid[1]]
     assert n_bytes == path.stat().st_size
+
+
+@pytest.mark.parametrize("storage", ["float32", "q4"])
+def test_a_route_with_pooled_keyframes_saved_again_keeps_them(
+        tmp_path: Path, storage: str, synthetic_runs: Any) -> None:
+    """Loaded and saved again (a simulator's or a user's copy), the keyframes and templates
+    come back as the first load gave them, up to one more rounding."""
+    from gisthoming.teach import teach
+
+    config = Config().replace(**{"teach.storage": storage, "teach.heading_columns": 12})
+    route = teach(synthetic_runs[0].frames, config)
+    rf.save_route(route, tmp_path / "a.route")
+    once = rf.load_route(tmp_path / "a.route")
+    rf.save_route(once, tmp_path / "b.route")
+    twice = rf.load_route(tmp_path / "b.route")
+    tol = {"float32": 1e-6, "q4": 0.02}[storage]
+    for a, b, c in zip(route.paths, once.paths, twice.paths, strict=True):
+        np.testing.assert_allclose(c.keyframes, b.keyframes, atol=tol)
+        np.testing.assert_allclose(c.keyframes, a.keyframes, atol=3 * tol)
+        assert b.heading_keyframes is not None and c.heading_keyframes is not None
+        np.testing.assert_allclose(c.heading_keyframes, b.heading_keyframes, atol=tol)
+    assert rf.read_header(tmp_path / "b.route")["layout"]["keyframes"] == "union"
+
+
+def test_means_are_stored_as_their_difference_from_the_pooled_keyframes(
+        tmp_path: Path, synthetic_runs: Any) -> None:
+    """Where the keyframes are pooled, each mean is stored as its (small) difference from its
+    keyframe as a reader pools it, in signed codes: finer than the mean itself in as many
+    bits."""
+    from gisthoming.teach import teach
+
+    config = Config().replace(**{"teach.storage": "q4", "teach.heading_columns": 12})
+    route = teach(synthetic_runs[0].frames, config)
+    rf.save_route(route, tmp_path / "r.route")
+    arrays = rf.read_header(tmp_path / "r.route")["arrays"]
+    assert arrays["path0/means"]["dtype"] == "int8" and "path0/means_q4_scale" in arrays
+    assert "path0/means_q4_params" not in arrays
+    loaded = rf.load_route(tmp_path / "r.route")
+    for a, b in zip(route.paths, loaded.paths, strict=True):
+        err = np.linalg.norm(b.means - a.means, axis=1)
+        codes, params = rf._quantise_unsigned(a.means, 4)  # the mean itself in 4 bits
+        plain = np.linalg.norm(codes * params[:, 1:] + params[:, :1] - a.means, axis=1)
+        assert err.mean() < 0.6 * plain.mean()
+        residual = a.means - b.keyframes
+        step = np.abs(residual).max(axis=1) / 7
+        assert np.all(np.abs(b.means - a.means).max(axis=1) <= step * 0.501 + 1e-6)
+
+
+def test_pooled_keyframes_are_the_windows_own_descriptors(synthetic_runs: Any) -> None:
+    """Cut from the union template and pooled, each path's keyframe is the descriptor its own
+    window gives (the cells average the same pixels), to float rounding."""
+    from gisthoming.gistmaps import normalize_descriptors
+    from gisthoming.teach import teach
+
+    config = Config().replace(**{"teach.storage": "float32", "teach.heading_columns": 12})
+    route = teach(synthetic_runs[0].frames, config)
+    columns, firsts = rf._union(config) or (0, ())
+    cells, norms = rf._union_templates(route, columns, firsts)
+    g = config.gist
+    s = route.paths[0].n_segments
+    np.testing.assert_allclose(np.linalg.norm(cells.reshape(s, g.n_filters, -1), axis=1), 1.0,
+                               atol=1e-5)  # every cell its own unit vector
+    np.testing.assert_allclose(norms.max(axis=1), 1.0)
+    raw = (cells.reshape(s, g.n_filters, -1) * norms[:, None, :]).reshape(s, -1)
+    for path, first in zip(route.paths, firsts, strict=True):
+        template = rf._path_templates(raw, config, first)
+        assert path.heading_keyframes is not None
+        np.testing.assert_allclose(template, path.heading_keyframes, atol=1e-6)
+        np.testing.assert_allclose(rf._pooled_keyframes(template, config), path.keyframes,
+                                   atol=1e-6)
+    # Without the cells' norms (each cell normalised alone) they do not pool back.
+    alone = normalize_descriptors(route.paths[1].heading_keyframes, g.n_filters, 12, g.grid[1])
+    assert np.abs(rf._pooled_keyframes(alone, config) - route.paths[1].keyframes).max() > 1e-3

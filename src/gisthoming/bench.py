@@ -125,7 +125,7 @@ def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any
     teach_med = statistics.median(fast["teach_ms"])
     route = fast["route"]
     size = {}
-    for storage in ("float32", "float16", "q8"):
+    for storage in ("float32", "float16", "q8", "q4"):
         import tempfile
 
         r = dataclasses.replace(

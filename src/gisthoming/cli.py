@@ -299,9 +299,10 @@ def cmd_info(args: argparse.Namespace) -> int:
     """Describe a route file."""
     import numpy as np
 
-    from gisthoming.routefile import load_route, route_size_report
+    from gisthoming.routefile import load_route, read_header, route_size_report
 
     route = load_route(args.route)
+    layout = read_header(args.route)["layout"]
     n_bytes = Path(args.route).stat().st_size
     report = route_size_report(route, n_bytes)
     cfg = route.config
@@ -324,6 +325,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         "rotation": ("measured by the views" if route.view_yaw_px is not None
                      else "from the recorded turn rates"
                      if np.isfinite(route.motion.turn_rate).any() else "not known"),
+        "layout": layout,
         "config": cfg.to_dict(),
         "metadata": route.metadata,
     }
@@ -359,6 +361,8 @@ def cmd_info(args: argparse.Namespace) -> int:
         f"  heading         "
         + (
             f"templates of {t.heading_columns} columns, {t.heading_size(g)} floats"
+            + (", one per segment for all paths" if layout["heading"] == "union" else "")
+            + ("; keyframes pooled from them" if layout["keyframes"] == "union" else "")
             if t.heading_columns
             else "keyframes (no heading templates)"
         )
@@ -533,8 +537,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--paths", type=_offsets, metavar="PX,PX,...",
                    help="window centre offsets in px, one path each (default -75,0,75; "
                    "0 = one path)")
-    t.add_argument("--storage", choices=("float32", "float16", "q8"),
-                   help="how the route file stores descriptors (default q8)")
+    t.add_argument("--storage", choices=("float32", "float16", "q8", "q4"),
+                   help="how the route file stores descriptors (default q4)")
     t.add_argument("--config", metavar="FILE.json",
                    help='JSON file of configuration sections, e.g. {"teach": {"threshold_rad": '
                    "0.2}}; the options above take precedence")

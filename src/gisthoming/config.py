@@ -34,7 +34,7 @@ from gisthoming.errors import ConfigError
 FusionRule = Literal["combined", "weighted_mean"]
 HeadingSimilarity = Literal["normalized", "cosine"]
 Localization = Literal["aligned", "algorithm2"]
-StorageDtype = Literal["float32", "float16", "q8"]
+StorageDtype = Literal["float32", "float16", "q8", "q4"]
 GistMode = Literal["fast", "exact"]
 
 _T = TypeVar("_T")
@@ -49,7 +49,7 @@ MAX_WORKING_PIXELS = 2**20
 MAX_FILTER_PIXELS = 2**25
 #: Longest gist descriptor (n_filters x grid cells; 480 with the defaults).
 MAX_DESCRIPTOR = 2**14
-#: Longest heading template (n_filters x heading_columns x grid rows; 1600 with the defaults).
+#: Longest heading template (n_filters x heading_columns x grid rows; 960 with the defaults).
 MAX_HEADING_TEMPLATE = 2**16
 #: Most paths (teach.path_offsets).
 MAX_PATHS = 16
@@ -183,11 +183,12 @@ class TeachConfig:
         (0, 60), "shortest and longest segment in taught frames, for frames without recorded "
                  "speeds (0 = no bound; thesis: 0, 0)")
     n_components: int = option(2, "k, principal components kept per eigensegment")
-    storage: StorageDtype = option("q8", "how the route file stores descriptors: float32, "
-                                         "float16 or q8 (8 bits, per-row scales)")
+    storage: StorageDtype = option("q4", "how the route file stores descriptors: float32, "
+                                         "float16, q8 or q4 (8 or 4 bits, per-row scales)")
     heading_columns: int = option(
-        20, "columns of each segment's heading template, a finer gist of the keyframe's window "
-            "for the heading search (0: none, the thesis)")
+        12, "columns of each segment's heading template, a finer gist of the keyframe's window "
+            "for the heading search (0: none, the thesis); where they split the gist grid's "
+            "columns evenly, the route file stores no keyframes but pools them from the templates")
     closing_keyframe: bool = option(
         True, "the route's last frame starts a segment of its own: the view where the teach "
               "run stopped is the last keyframe, which the final approach homes onto "
@@ -249,9 +250,9 @@ class TeachConfig:
                               f"{self.segment_frames}")
         if not 0 <= self.n_components <= 64:  # the thesis compares k = 2, 10 and 50
             raise ConfigError(f"teach.n_components must be in 0..64, got {self.n_components}")
-        if self.storage not in ("float32", "float16", "q8"):
+        if self.storage not in ("float32", "float16", "q8", "q4"):
             raise ConfigError(
-                f"teach.storage must be float32, float16 or q8, got {self.storage!r}"
+                f"teach.storage must be float32, float16, q8 or q4, got {self.storage!r}"
             )
         if not (math.isfinite(self.yaw_step_rad) and 0 <= self.yaw_step_rad <= math.pi):
             raise ConfigError(f"teach.yaw_step_rad must be in [0, pi], got {self.yaw_step_rad}")

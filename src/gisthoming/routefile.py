@@ -1,12 +1,13 @@
 """Reading and writing route files (``.route``): a ZIP of one JSON header and NumPy arrays.
 
-File format, version 4
+File format, version 5
 ----------------------
 A route file is a ZIP archive (members compressed with DEFLATE) that any ZIP tool can open.
 Its **first** member is ``gisthoming-route.json``, a UTF-8 JSON object with the keys:
 
 ``format``             the string ``"gisthoming-route"``.
-``format_version``     the integer ``4``. Version 3 files (no ``view_yaw`` or
+``format_version``     the integer ``5``. Version 4 files are the same without the ``q4``
+                       storage; version 3 files (no ``view_yaw`` or
                        ``frame_contrast`` in the layout) are read as routes without the
                        views' rotation or per-frame contrast; version 2 files (per-path
                        heading templates, no frame coefficients, no ``layout``) as routes
@@ -19,14 +20,20 @@ Its **first** member is ``gisthoming-route.json``, a UTF-8 JSON object with the 
 ``n_frames``           number of taught frames (int); ``input_size``: ``[width, height]``.
 ``metadata``           free-form JSON object (tuples come back as lists).
 ``paths``              one ``{"offset_px": int, "n_segments": S}`` per path, in path order.
-``storage``            ``"float32"``, ``"float16"`` or ``"q8"`` (``config.teach.storage``).
+``storage``            ``"float32"``, ``"float16"``, ``"q8"`` or ``"q4"``
+                       (``config.teach.storage``).
 ``layout``             ``{"heading": H, "union_columns": C, "frame_coefficients": bool,
-                       "view_yaw": bool, "frame_contrast": bool}``:
+                       "view_yaw": bool, "frame_contrast": bool, "keyframes": K}``:
                        H ``"none"`` (no heading templates), ``"per_path"`` (``path{p}/
                        heading_keyframes``) or ``"union"`` (``heading/union``: the paths share
                        their segments and their windows lie on one grid of heading columns, C
                        columns wide); whether ``path{p}/frame_coefficients``,
-                       ``heading/view_yaw_px`` and ``path{p}/frame_contrast`` are stored.
+                       ``heading/view_yaw_px`` and ``path{p}/frame_contrast`` are stored; K
+                       ``"per_path"`` (``path{p}/keyframes`` stored) or ``"union"`` (H is
+                       ``"union"`` and ``heading_columns`` is a multiple of the gist grid's
+                       columns: each keyframe cell is the mean of ``heading_columns / grid
+                       columns`` template cells, so the keyframes are pooled from
+                       ``heading/union`` and ``heading/union_norms``, not stored).
 ``arrays``             ``{name: {"dtype", "shape", "encoding", "sha256"}}`` for every array.
 ``header_sha256``      SHA-256 (hex) of the canonical JSON text of the parsed header ``h``
                        without this key: ``json.dumps(h, sort_keys=True, separators=(",", ":"))``
@@ -44,20 +51,33 @@ For path ``p`` (``S`` segments, descriptor length ``D``, ``k`` components) the a
 ==============================  =========  ===============================================
 name                            shape      stored dtype
 ==============================  =========  ===============================================
-``path{p}/keyframes``           (S, D)     storage dtype (``uint8`` for q8)
-``path{p}/means``               (S, D)     storage dtype (``uint8`` for q8)
-``path{p}/components``          (S, k, D)  storage dtype (``int8`` for q8)
+``path{p}/keyframes``           (S, D)     storage dtype (``uint8`` for q8, q4); layout
+                                           keyframes ``"per_path"`` only
+``path{p}/means``               (S, D)     storage dtype (``uint8`` for q8, q4); under
+                                           layout keyframes ``"union"`` each mean minus
+                                           its pooled keyframe (as a reader pools it), in
+                                           signed codes (``int8``, a scale per row, as
+                                           the components)
+``path{p}/components``          (S, k, D)  storage dtype (``int8`` for q8, q4)
 ``path{p}/eigenvalues``         (S, k)     float32
 ``path{p}/frame_counts``        (S,)       int32
 ``path{p}/start_frames``        (S,)       int32
 ``path{p}/contrast``            (S,)       float32
-``path{p}/heading_keyframes``   (S, Dh)    storage dtype (``uint8`` for q8); layout
+``path{p}/heading_keyframes``   (S, Dh)    storage dtype (``uint8`` for q8, q4); layout
                                            ``"per_path"`` only
-``heading/union``               (S, Du)    storage dtype (``uint8`` for q8); layout
+``heading/union``               (S, Du)    storage dtype (``uint8`` for q8, q4); layout
                                            ``"union"`` only: each cell's filter energies
                                            L2-normalised; path p's template is its
                                            ``heading_columns`` columns from column
                                            ``(left_p - min left) / (window / columns)``
+``heading/union_norms``         (S, Cu)    float16 (float32 under float32 storage); layout
+                                           keyframes ``"union"`` only: the norm of each
+                                           cell of ``heading/union`` before it was
+                                           normalised, in proportion (each segment's
+                                           largest 1), ``Cu = C * grid rows``; cell times
+                                           norm are the keyframe view's cells, from which
+                                           path p's keyframe is its window's cells pooled
+                                           and L2-normalised
 ``path{p}/frame_coefficients``  (N, k)     float16 (float32 under float32 storage), when
                                            the layout says so: each taught frame's
                                            coefficients along its segment's directions
@@ -72,17 +92,22 @@ name                            shape      stored dtype
 ``motion/turn_rate``            (N,)       float32 (NaN where unknown)
 ==============================  =========  ===============================================
 
-``Dh = n_filters * heading_columns * grid rows`` (1600 with the defaults), ``Du`` the same
-with ``C`` columns (2400 with the defaults).
+``Dh = n_filters * heading_columns * grid rows`` (960 with the defaults), ``Du`` the same
+with ``C`` columns (1440 with the defaults).
 
 ``encoding`` is ``"raw"`` (the values themselves) except for the descriptor arrays under
-``q8`` storage, which are ``"q8"``, with extra raw float32 arrays:
+``q8`` or ``q4`` storage (``Q``), whose encoding is ``Q``, with extra raw float32 arrays:
 
-* ``path{p}/keyframes_q8_params``, ``path{p}/means_q8_params`` (and
-  ``path{p}/heading_keyframes_q8_params`` or ``heading/union_q8_params``), shape (S, 2): per row
-  ``[lo, scale]``; the value is ``lo + scale * code`` (code the uint8, 0..255).
-* ``path{p}/components_q8_scale``, shape (S, k): the value is ``scale * code`` (code the int8,
-  -127..127); all-zero rows have scale 0 and stay exactly zero.
+* ``path{p}/keyframes_Q_params``, ``path{p}/means_Q_params`` (and
+  ``path{p}/heading_keyframes_Q_params`` or ``heading/union_Q_params``), shape (S, 2): per row
+  ``[lo, scale]``; the value is ``lo + scale * code`` (code the uint8: 0..255 under q8, 0..15
+  under q4).
+* ``path{p}/components_Q_scale``, shape (S, k) (and ``path{p}/means_Q_scale``, shape (S,),
+  for the means' residuals): the value is ``scale * code`` (code the int8: -127..127 under q8,
+  -7..7 under q4); all-zero rows have scale 0 and stay exactly zero.
+
+Under q4 each code still takes a byte of its ``.npy`` member, which DEFLATE's Huffman coding
+shrinks to about the codes' entropy (2 - 3 bits); the member stays a plain ``numpy.load``.
 
 Limits
 ------
@@ -144,8 +169,10 @@ from gisthoming.jsonio import create_temp, place_temp, remove_stale_temps, write
 from gisthoming.route import PathModel, Route, TaughtMotion
 
 FORMAT_NAME = "gisthoming-route"
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 HEADER_MEMBER = "gisthoming-route.json"
+#: Storage choices that quantise the descriptors, and their bits per value.
+QUANTISED_BITS = {"q8": 8, "q4": 4}
 
 #: Most taught frames a route may have (about 18 hours at 15 frames per second).
 MAX_FRAMES = 1_000_000
@@ -194,25 +221,30 @@ _READ_ERRORS = (
 )
 
 
-def _vectors(heading: bool) -> tuple[str, ...]:
-    """The descriptor arrays of each path (with or without heading templates)."""
-    return (*_VECTORS, "heading_keyframes") if heading else _VECTORS
+def _vectors(heading: bool, keyframes: bool = True) -> tuple[str, ...]:
+    """The descriptor arrays stored for each path (with or without templates and keyframes)."""
+    kept = _VECTORS if keyframes else tuple(v for v in _VECTORS if v != "keyframes")
+    return (*kept, "heading_keyframes") if heading else kept
 
 
-def _descriptor_layout(name: str, storage: str) -> dict[str, tuple[str, str]]:
-    """Name -> (dtype, encoding) of one descriptor array and its q8 parameters."""
-    if storage != "q8":
+def _descriptor_layout(name: str, storage: str, signed: bool = False
+                       ) -> dict[str, tuple[str, str]]:
+    """Name -> (dtype, encoding) of one descriptor array and its quantisation parameters.
+
+    Components (and ``signed`` arrays: residuals) take signed codes and one scale per row.
+    """
+    if storage not in QUANTISED_BITS:
         return {name: (storage, "raw")}
-    if name.endswith("components"):
-        return {name: ("int8", "q8"), f"{name}_q8_scale": ("float32", "raw")}
-    return {name: ("uint8", "q8"), f"{name}_q8_params": ("float32", "raw")}
+    if signed or name.endswith("components"):
+        return {name: ("int8", storage), f"{name}_{storage}_scale": ("float32", "raw")}
+    return {name: ("uint8", storage), f"{name}_{storage}_params": ("float32", "raw")}
 
 
 def _layout(storage: str, n_paths: int, form: _Form) -> dict[str, tuple[str, str]]:
     """Name -> (stored dtype, encoding) of every array of a file, in member order."""
     per_path: dict[str, tuple[str, str]] = {}
-    for name in _vectors(form.heading == "per_path"):
-        per_path |= _descriptor_layout(name, storage)
+    for name in _vectors(form.heading == "per_path", form.keyframes == "per_path"):
+        per_path |= _descriptor_layout(name, storage, _residual(name, form))
     per_path |= {
         "eigenvalues": ("float32", "raw"),
         "frame_counts": ("int32", "raw"),
@@ -226,6 +258,8 @@ def _layout(storage: str, n_paths: int, form: _Form) -> dict[str, tuple[str, str
     out = {f"path{p}/{n}": v for p in range(n_paths) for n, v in per_path.items()}
     if form.heading == "union":
         out |= _descriptor_layout("heading/union", storage)
+        if form.keyframes == "union":
+            out["heading/union_norms"] = (_union_norms_dtype(storage), "raw")
     if form.view_yaw:
         out["heading/view_yaw_px"] = ("float32", "raw")
     return out | {f"motion/{n}": (d, "raw") for n, d in _MOTION.items()}
@@ -239,7 +273,9 @@ class _Form:
     or ``"union"`` (one per segment for the union of the paths' windows, ``union_columns``
     columns wide); ``coefficients``: whether each path keeps its frames' coefficients;
     ``view_yaw``: whether the route keeps its frames' rotation as the views measure it;
-    ``contrast``: whether each path keeps its frames' keyframe-search contrast.
+    ``contrast``: whether each path keeps its frames' keyframe-search contrast;
+    ``keyframes``: ``"per_path"`` (stored) or ``"union"`` (pooled from the union heading
+    templates, whose cells nest in the keyframes' cells).
     """
 
     heading: str
@@ -247,11 +283,12 @@ class _Form:
     coefficients: bool
     view_yaw: bool = False
     contrast: bool = False
+    keyframes: str = "per_path"
 
     def to_dict(self) -> dict[str, Any]:
         return {"heading": self.heading, "union_columns": self.union_columns,
                 "frame_coefficients": self.coefficients, "view_yaw": self.view_yaw,
-                "frame_contrast": self.contrast}
+                "frame_contrast": self.contrast, "keyframes": self.keyframes}
 
 
 def _union(config: Config) -> tuple[int, tuple[int, ...]] | None:
@@ -286,26 +323,56 @@ def _form_of(route: Route) -> _Form:
                  for p in route.paths)
     if union is None or not shared:
         return _Form("per_path", 0, coefficients, view_yaw, contrast)
-    return _Form("union", union[0], coefficients, view_yaw, contrast)
+    pooled = "union" if _pooling(route.config) else "per_path"
+    return _Form("union", union[0], coefficients, view_yaw, contrast, pooled)
 
 
-def _union_templates(route: Route, columns: int, firsts: tuple[int, ...]) -> NDArray[np.float32]:
-    """The paths' heading templates on one grid, shape (S, F * columns * R).
+def _pooling(config: Config) -> int:
+    """Heading columns per keyframe cell where the cells nest (0 where they do not)."""
+    t, cols = config.teach, config.gist.grid[0]
+    c = t.heading_columns
+    if c == 0 or c % cols or t.window[0] % c:
+        return 0
+    return c // cols
 
-    Each cell's vector of F filter energies is L2-normalised: the templates' only use, the
-    normalised heading search, divides every cell by its norm first, so that cells taken from
-    different paths agree.
+
+def _union_templates(route: Route, columns: int, firsts: tuple[int, ...]
+                     ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """The paths' heading templates on one grid: (S, F * columns * R) and each cell's norm.
+
+    The paths' templates are cells of one view (the segments' shared keyframe frame), each
+    template scaled by its own norm; each path's template is scaled to agree with those
+    placed before it where they overlap (least squares, exact up to rounding), so that the
+    union holds the view's cells in proportion. Returned are each cell's vector of F filter
+    energies L2-normalised (what the normalised heading search compares, every cell to the
+    same precision, whatever its energy) and the cells' norms, shape (S, columns * R), in
+    proportion within each segment (the largest 1), from which any window's cells can be
+    rebuilt.
     """
     g, c = route.config.gist, route.config.teach.heading_columns
     f, rows = g.n_filters, g.grid[1]
     s = route.paths[0].n_segments
-    out = np.zeros((s, f, columns, rows), np.float32)
-    for path, first in reversed(list(zip(route.paths, firsts, strict=True))):
-        assert path.heading_keyframes is not None
-        out[:, :, first : first + c, :] = path.heading_keyframes.reshape(s, f, c, rows)
-    norm = np.sqrt(np.einsum("sfcr,sfcr->scr", out, out))[:, None]
-    out = np.where(norm > 0, out / np.where(norm > 0, norm, 1.0), 0.0)
-    return out.reshape(s, -1)
+    out = np.zeros((s, f, columns, rows), np.float64)
+    placed = np.zeros(columns, bool)
+    for p in np.argsort(firsts, kind="stable"):
+        template = route.paths[p].heading_keyframes
+        assert template is not None
+        t = template.reshape(s, f, c, rows).astype(np.float64)
+        cols = np.arange(firsts[p], firsts[p] + c)
+        seen = placed[cols]
+        scale = np.ones(s)
+        if seen.any():
+            a, b = out[:, :, cols[seen]], t[:, :, seen]
+            num, den = np.einsum("sfkr,sfkr->s", a, b), np.einsum("sfkr,sfkr->s", b, b)
+            good = (num > 0) & (den > 0)
+            scale[good] = num[good] / den[good]
+        out[:, :, cols[~seen]] = t[:, :, ~seen] * scale[:, None, None, None]
+        placed[cols] = True
+    norm = np.sqrt(np.einsum("sfcr,sfcr->scr", out, out))  # (S, C, R)
+    cells = np.where(norm[:, None] > 0, out / np.where(norm > 0, norm, 1.0)[:, None], 0.0)
+    top = norm.reshape(s, -1).max(axis=1)[:, None, None]
+    norms = np.where(top > 0, norm / np.where(top > 0, top, 1.0), 0.0)
+    return cells.reshape(s, -1).astype(np.float32), norms.reshape(s, -1).astype(np.float32)
 
 
 def _path_templates(union: NDArray[np.float32], config: Config, first: int
@@ -319,6 +386,35 @@ def _path_templates(union: NDArray[np.float32], config: Config, first: int
     return np.where(norm > 0, cut / np.where(norm > 0, norm, 1.0), 0.0).astype(np.float32)
 
 
+def _union_norms_dtype(storage: str) -> str:
+    """How ``heading/union_norms`` is stored."""
+    return "float32" if storage == "float32" else "float16"
+
+
+def _raw_union(union: NDArray[np.float32], norms: NDArray[Any], config: Config
+               ) -> NDArray[np.float32]:
+    """The union's cells in proportion: each unit cell (S, F * C * R) times its norm (S, C * R)."""
+    s = len(union)
+    return np.asarray((union.reshape(s, config.gist.n_filters, -1)
+                       * norms.astype(np.float32)[:, None, :]).reshape(s, -1), np.float32)
+
+
+def _pooled_keyframes(templates: NDArray[np.float32], config: Config) -> NDArray[np.float32]:
+    """Keyframe descriptors pooled from heading templates whose cells nest in theirs.
+
+    ``templates`` (S, F * C * R), C = ``teach.heading_columns``, a multiple of the gist grid's
+    columns G; each keyframe cell is the mean of its C / G template cells (equal widths, as
+    :meth:`~gisthoming.gistmaps.GistMaps.descriptors` averages the same pixels). Returns
+    (S, F * G * R), L2-normalised.
+    """
+    g, c = config.gist, config.teach.heading_columns
+    s, k = templates.shape[0], _pooling(config)
+    cells = templates.reshape(s, g.n_filters, c // k, k, g.grid[1]).astype(np.float64)
+    out = cells.mean(axis=3).reshape(s, -1)
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.where(norm > 0, out / np.where(norm > 0, norm, 1.0), 0.0).astype(np.float32)
+
+
 def _sha256(a: NDArray[Any]) -> str:
     return hashlib.sha256(np.ascontiguousarray(a).reshape(-1).view(np.uint8).data).hexdigest()
 
@@ -329,33 +425,49 @@ def _canonical_sha256(header: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _q8_unsigned(x: NDArray[Any]) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
-    """Quantise rows of ``x`` (..., D) to uint8 codes (..., D) and ``[lo, scale]`` (..., 2)."""
+def _quantise_unsigned(x: NDArray[Any], bits: int
+                       ) -> tuple[NDArray[np.uint8], NDArray[np.float32]]:
+    """Quantise rows of ``x`` (..., D) to uint8 codes 0 .. 2**bits - 1 and ``[lo, scale]``.
+
+    Returns the codes, shape (..., D), and the parameters, shape (..., 2).
+    """
+    top = (1 << bits) - 1
     x = x.astype(np.float64)
     lo = x.min(axis=-1).astype(np.float32)
-    scale = ((x.max(axis=-1) - lo) / 255.0).astype(np.float32)
+    scale = ((x.max(axis=-1) - lo) / top).astype(np.float32)
     safe = np.where(scale > 0, scale, 1.0)[..., None]
-    q = np.clip(np.rint((x - lo[..., None]) / safe), 0, 255).astype(np.uint8)
+    q = np.clip(np.rint((x - lo[..., None]) / safe), 0, top).astype(np.uint8)
     return q, np.stack([lo, scale], axis=-1)
 
 
-def _q8_signed(x: NDArray[Any]) -> tuple[NDArray[np.int8], NDArray[np.float32]]:
-    """Quantise rows of ``x`` (..., D) to int8 codes (..., D) and a scale (...,)."""
+def _quantise_signed(x: NDArray[Any], bits: int) -> tuple[NDArray[np.int8], NDArray[np.float32]]:
+    """Quantise rows of ``x`` (..., D) to int8 codes -(2**(bits-1) - 1) .. 2**(bits-1) - 1.
+
+    Returns the codes, shape (..., D), and one scale per row, shape (...,).
+    """
+    top = (1 << (bits - 1)) - 1
     x = x.astype(np.float64)
-    scale = (np.abs(x).max(axis=-1) / 127.0).astype(np.float32)
+    scale = (np.abs(x).max(axis=-1) / top).astype(np.float32)
     safe = np.where(scale > 0, scale, 1.0)[..., None]
-    return np.clip(np.rint(x / safe), -127, 127).astype(np.int8), scale
+    return np.clip(np.rint(x / safe), -top, top).astype(np.int8), scale
 
 
-def _encode_descriptor(out: dict[str, NDArray[Any]], name: str, a: NDArray[Any], storage: str
-                       ) -> None:
-    """Put descriptor array ``a`` under ``name`` (and its q8 parameters) into ``out``."""
-    if storage != "q8":
-        out[name] = a
-    elif name.endswith("components"):
-        out[name], out[f"{name}_q8_scale"] = _q8_signed(a)
+def _residual(name: str, form: _Form) -> bool:
+    """Whether array ``name`` is stored as its difference from the pooled keyframes."""
+    return form.keyframes == "union" and name.endswith("means")
+
+
+def _encode_descriptor(out: dict[str, NDArray[Any]], name: str, a: NDArray[Any], storage: str,
+                       signed: bool = False) -> None:
+    """Put descriptor array ``a`` under ``name`` (and its quantisation parameters) into ``out``."""
+    bits = QUANTISED_BITS.get(storage)
+    if bits is None:
+        with np.errstate(over="ignore"):  # an overflow is refused when the arrays are laid out
+            out[name] = np.asarray(a, dtype=storage)  # as stored: what a reader decodes
+    elif signed or name.endswith("components"):
+        out[name], out[f"{name}_{storage}_scale"] = _quantise_signed(a, bits)
     else:
-        out[name], out[f"{name}_q8_params"] = _q8_unsigned(a)
+        out[name], out[f"{name}_{storage}_params"] = _quantise_unsigned(a, bits)
 
 
 def _encode(route: Route, form: _Form) -> dict[str, tuple[NDArray[Any], str]]:
@@ -363,22 +475,34 @@ def _encode(route: Route, form: _Form) -> dict[str, tuple[NDArray[Any], str]]:
     storage = route.config.teach.storage
     heading = route.config.teach.heading_columns > 0
     out: dict[str, NDArray[Any]] = {}
+    extra = (("frame_coefficients",) if form.coefficients else ()) + (
+        ("frame_contrast",) if form.contrast else ())
     for p, path in enumerate(route.paths):
-        extra = (("frame_coefficients",) if form.coefficients else ()) + (
-            ("frame_contrast",) if form.contrast else ())
         for name in (*_vectors(heading), "eigenvalues", "contrast", *extra):
             if not np.isfinite(getattr(path, name)).all():
                 raise RouteFileError(f"cannot save route: non-finite values in path{p}/{name}")
-        for name in _vectors(form.heading == "per_path"):
-            _encode_descriptor(out, f"path{p}/{name}", getattr(path, name), storage)
+    pooled: list[NDArray[np.float32]] = []  # each path's keyframes as a reader pools them
+    if form.heading == "union":
+        union = _union(route.config)
+        assert union is not None
+        cells, norms = _union_templates(route, *union)
+        _encode_descriptor(out, "heading/union", cells, storage)
+        if form.keyframes == "union":
+            out["heading/union_norms"] = norms.astype(_union_norms_dtype(storage))
+            raw = _raw_union(_decode(out, "heading", "union", storage),
+                             out["heading/union_norms"], route.config)
+            pooled = [_pooled_keyframes(_path_templates(raw, route.config, first), route.config)
+                      for first in union[1]]
+    for p, path in enumerate(route.paths):
+        for name in _vectors(form.heading == "per_path", form.keyframes == "per_path"):
+            a = getattr(path, name)
+            if _residual(name, form):
+                a = a - pooled[p]
+            _encode_descriptor(out, f"path{p}/{name}", a, storage, _residual(name, form))
         out |= {
             f"path{p}/{n}": getattr(path, n)
             for n in ("eigenvalues", "frame_counts", "start_frames", "contrast", *extra)
         }
-    if form.heading == "union":
-        union = _union(route.config)
-        assert union is not None
-        _encode_descriptor(out, "heading/union", _union_templates(route, *union), storage)
     if form.view_yaw:
         out["heading/view_yaw_px"] = np.asarray(route.view_yaw_px)
     out |= {f"motion/{n}": getattr(route.motion, n) for n in _MOTION}
@@ -408,18 +532,23 @@ def _shapes(
         why = f"{s} segments in path {p}"
         per_path: dict[str, tuple[int, ...]] = {
             "keyframes": (s, d), "means": (s, d), "components": (s, k, d),
-            "heading_keyframes": (s, dh), "keyframes_q8_params": (s, 2),
-            "means_q8_params": (s, 2), "heading_keyframes_q8_params": (s, 2),
-            "components_q8_scale": (s, k), "eigenvalues": (s, k), "frame_counts": (s,),
+            "heading_keyframes": (s, dh), "eigenvalues": (s, k), "frame_counts": (s,),
             "start_frames": (s,), "contrast": (s,), "frame_coefficients": (n_frames, k),
             "frame_contrast": (n_frames,),
         }  # fmt: skip
+        for q in QUANTISED_BITS:
+            per_path |= {f"{n}_{q}_params": (s, 2)
+                         for n in ("keyframes", "means", "heading_keyframes")}
+            per_path[f"components_{q}_scale"] = (s, k)
+            per_path[f"means_{q}_scale"] = (s,)  # the means' residuals (pooled keyframes)
         out |= {f"path{p}/{n}": (shape, why) for n, shape in per_path.items()}
     if form.heading == "union" and segments:
         du = config.gist.n_filters * form.union_columns * config.gist.grid[1]
         why = f"{segments[0]} segments, {form.union_columns} union columns"
-        out |= {"heading/union": ((segments[0], du), why),
-                "heading/union_q8_params": ((segments[0], 2), why)}
+        out["heading/union"] = ((segments[0], du), why)
+        out["heading/union_norms"] = ((segments[0], form.union_columns * config.gist.grid[1]),
+                                      why)
+        out |= {f"heading/union_{q}_params": ((segments[0], 2), why) for q in QUANTISED_BITS}
     out["heading/view_yaw_px"] = ((n_frames,), f"{n_frames} frames")
     return out | {f"motion/{n}": ((n_frames,), f"{n_frames} frames") for n in _MOTION}
 
@@ -752,21 +881,27 @@ OLD_SEGMENTATION: dict[str, Any] = {"shared_segments": False, "segment_m": [0.0,
 
 
 def _read_form(header: dict[str, Any], config: Config, version: int, path: Path) -> _Form:
-    """The file's :class:`_Form`, from its ``layout`` (versions 3 and 4).
+    """The file's :class:`_Form`, from its ``layout`` (versions 3 to 5).
 
     Versions 1 and 2 hold per-path heading templates where the configuration has them, and no
-    frame coefficients; version 3 holds no view yaw.
+    frame coefficients; version 3 holds no view yaw; versions before 5 store every keyframe.
     """
     heading = config.teach.heading_columns > 0
     if version <= 2:
         return _Form("per_path" if heading else "none", 0, False)
     layout = header.get("layout")
     keys = {"heading", "union_columns", "frame_coefficients"} | (
-        {"view_yaw", "frame_contrast"} if version >= 4 else set())
+        {"view_yaw", "frame_contrast"} if version >= 4 else set()) | (
+        {"keyframes"} if version >= 5 else set())
     if not isinstance(layout, dict) or set(layout) != keys:
         raise _fail(path, "corrupt header: missing or invalid 'layout'")
     form = _Form(layout["heading"], layout["union_columns"], layout["frame_coefficients"],
-                 layout.get("view_yaw", False), layout.get("frame_contrast", False))
+                 layout.get("view_yaw", False), layout.get("frame_contrast", False),
+                 layout.get("keyframes", "per_path"))
+    if form.keyframes not in ("per_path", "union") or (
+            form.keyframes == "union" and (form.heading != "union" or not _pooling(config))):
+        raise _fail(path, f"corrupt header: layout keyframes {form.keyframes!r} does not fit "
+                    "the heading layout and configuration")
     if (type(form.coefficients) is not bool or type(form.union_columns) is not int
             or type(form.view_yaw) is not bool or type(form.contrast) is not bool):
         raise _fail(path, "corrupt header: invalid 'layout'")
@@ -827,7 +962,7 @@ def _arrays(
     layout_info = header["layout"]
     form = _Form(layout_info["heading"], layout_info["union_columns"],
                  layout_info["frame_coefficients"], layout_info["view_yaw"],
-                 layout_info["frame_contrast"])
+                 layout_info["frame_contrast"], layout_info["keyframes"])
     layout = _layout(header["storage"], len(header["paths"]), form)
     entries: dict[str, Any] = header["arrays"]
     if set(entries) != set(layout):
@@ -896,19 +1031,20 @@ def _brief(entry: Any) -> str:
     return ", ".join(f"{k} {entry.get(k)!r}"[:80] for k in ("dtype", "shape", "encoding"))
 
 
-def _decode(arrays: dict[str, NDArray[Any]], base: str, name: str, storage: str) -> Any:
-    """Descriptor array ``base/name`` as float32, undoing the q8 quantisation.
+def _decode(arrays: dict[str, NDArray[Any]], base: str, name: str, storage: str,
+            signed: bool = False) -> Any:
+    """Descriptor array ``base/name`` as float32, undoing the q8 or q4 quantisation.
 
     Returns an array of shape (S, D) for keyframes and means, (S, Dh) for heading templates,
     (S, k, D) for components.
     """
     a = arrays[f"{base}/{name}"].astype(np.float32)
-    if storage != "q8":
+    if storage not in QUANTISED_BITS:
         return a
-    if name.endswith("components"):
-        a *= arrays[f"{base}/{name}_q8_scale"][..., None]
+    if signed or name.endswith("components"):
+        a *= arrays[f"{base}/{name}_{storage}_scale"][..., None]
         return a
-    params = arrays[f"{base}/{name}_q8_params"]
+    params = arrays[f"{base}/{name}_{storage}_params"]
     a *= params[..., 1:]
     a += params[..., :1]
     return a
@@ -922,6 +1058,12 @@ def _route(
     layout = header["layout"]
     union = (_decode(arrays, "heading", "union", header["storage"])
              if layout["heading"] == "union" else None)
+    raw_union = None
+    if union is not None and layout["keyframes"] == "union":  # the cells in proportion
+        norms = arrays["heading/union_norms"].astype(np.float32)
+        if not (np.isfinite(norms).all() and (norms >= 0).all()):
+            raise _fail(path, "corrupt: heading/union_norms must be finite and >= 0")
+        raw_union = _raw_union(union, norms, config)
     firsts = _union(config)
     try:
         paths = []
@@ -935,10 +1077,19 @@ def _route(
             if union is not None and not np.array_equal(starts, arrays["path0/start_frames"]):
                 raise _fail(path, f"corrupt: {base}/start_frames differ from path0's in a "
                             "route with one heading template per segment")
-            vectors = _vectors(layout["heading"] == "per_path")
-            fields = {n: _decode(arrays, base, n, storage) for n in vectors}
+            pooled = layout["keyframes"] == "union"
+            vectors = _vectors(layout["heading"] == "per_path", not pooled)
+            fields = {n: _decode(arrays, base, n, storage, pooled and n == "means")
+                      for n in vectors}
             if union is not None and firsts is not None:
-                fields["heading_keyframes"] = _path_templates(union, config, firsts[1][p])
+                # The path's own template (its cells in proportion where the norms are
+                # stored, so that a route saved again keeps them), and its keyframe pooled.
+                cut = _path_templates(union if raw_union is None else raw_union, config,
+                                      firsts[1][p])
+                fields["heading_keyframes"] = cut
+                if raw_union is not None:  # the means are stored as their residuals
+                    fields["keyframes"] = _pooled_keyframes(cut, config)
+                    fields["means"] = fields["means"] + fields["keyframes"]
             fields |= {
                 n: arrays[f"{base}/{n}"].astype(np.float32) for n in ("eigenvalues", "contrast")
             }
@@ -976,9 +1127,9 @@ def load_route(path: str | os.PathLike[str]) -> Route:
     Returns
     -------
     Route
-        Descriptor, eigenvalue and contrast arrays as float32 (dequantised for ``q8``),
+        Descriptor, eigenvalue and contrast arrays as float32 (dequantised for ``q8`` and ``q4``),
         frame counts and start frames as int64, motion as float64. Descriptors stored as
-        float16 or q8 are returned as decoded, not re-normalised.
+        float16, q8 or q4 are returned as decoded, not re-normalised.
 
     Raises
     ------

@@ -36,7 +36,7 @@ the view where the teach run stopped over the last segment.
 Blank (constant) frames carry no information and are skipped; their count is recorded.
 
 Besides the keyframe, each new segment stores its heading template (improvement,
-``TeachConfig.heading_columns``, default 20; 0 = none, the thesis): the descriptor of the
+``TeachConfig.heading_columns``, default 12; 0 = none, the thesis): the descriptor of the
 keyframe's window on a grid of that many columns, for the repeat-time heading search.
 """
 

@@ -344,7 +344,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.save_route:
         from gisthoming.routefile import save_route
 
-        save_route(report.teach.route, args.save_route)
+        save_route(report.taught_route or report.teach.route, args.save_route)
     if args.plot:
         _plot(report, teach_scene, tc, Path(args.plot))
     if args.output:

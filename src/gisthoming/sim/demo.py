@@ -105,7 +105,7 @@ def run_sim_demo(out: Path, *, scenario: str = DEFAULT_SCENARIO, quiet: bool = F
             v.close()
     recorders[0].close()
     route_path = out / f"{scenario}.route"
-    save_route(report.teach.route, route_path)
+    save_route(report.taught_route or report.teach.route, route_path)
     with Simulator(teach_scene, tc.camera) as sim:
         footprints = sim.footprints()
     trial = report.trials[0]

@@ -107,6 +107,10 @@ class Report:
     repeat_wall_s : float or None
         Wall-clock seconds of all repeats (less than the trials' own seconds when they ran in
         parallel).
+    taught_route : Route or None
+        The route as taught, before it was saved and loaded (``teach.route``, what the trials
+        repeated): saved again it is the file the trials loaded, ``route_bytes`` long; a
+        loaded route saved again is rounded twice.
     """
 
     scenario: str
@@ -120,6 +124,7 @@ class Report:
     ending: str | None = None
     repeat_wall_s: float | None = None
     method: str = "gisthoming"
+    taught_route: Route | None = None
 
     @property
     def segments_per_path(self) -> list[int]:
@@ -302,7 +307,8 @@ def run_experiment(
             if bar is not None:
                 bar.close()
     # Every trial repeats the route as saved and loaded, as a robot would.
-    stored, n_bytes = saved_route(taught.route)
+    as_taught = taught.route
+    stored, n_bytes = saved_route(as_taught)
     taught = dataclasses.replace(taught, route=stored)
     if taught.baseline is not None:
         n_bytes = len(taught.baseline)
@@ -371,7 +377,7 @@ def run_experiment(
         summary=summarize([t.score for t in results]),
         route_bytes=n_bytes, settings=settings,
         teach_timing=taught.timing, repeat_timing=repeat_timing, repeat_wall_s=repeat_wall_s,
-        method=method,
+        method=method, taught_route=as_taught,
     )
 
 

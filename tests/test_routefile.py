@@ -1124,6 +1124,36 @@ def test_means_are_stored_as_their_difference_from_the_pooled_keyframes(
         assert np.all(np.abs(b.means - a.means).max(axis=1) <= step * 0.501 + 1e-6)
 
 
+def test_a_keyframes_layout_that_does_not_fit_is_refused(tmp_path: Path, synthetic_runs: Any
+                                                          ) -> None:
+    """Pooled keyframes need a union heading whose columns split the grid's; a file that says
+    otherwise, or names another layout, or holds negative cell norms, is corrupt."""
+    from gisthoming.teach import teach
+
+    stored = tmp_path / "stored.route"  # 20 columns: the keyframes are stored
+    rf.save_route(teach(synthetic_runs[0].frames[:20],
+                        Config().replace(**{"teach.heading_columns": 20})), stored)
+    bad = tmp_path / "bad.route"
+    edit_header(stored, bad, lambda h: h["layout"].update(keyframes="union"))
+    assert_load_fails(bad, "layout keyframes 'union' does not fit")
+    edit_header(stored, bad, lambda h: h["layout"].update(keyframes="pooled"))
+    assert_load_fails(bad, "layout keyframes 'pooled'")
+    pooled = tmp_path / "pooled.route"
+    rf.save_route(teach(synthetic_runs[0].frames[:20], Config()), pooled)
+    edit_header(pooled, bad, lambda h: h["layout"].update(keyframes="per_path"))
+    assert_load_fails(bad, "array list does not match")
+
+    with zipfile.ZipFile(pooled) as zf:
+        flipped = -np.load(io.BytesIO(zf.read("heading/union_norms.npy")))  # negative norms
+    buf = io.BytesIO()
+    np.save(buf, flipped)
+    rewrite(pooled, bad, lambda n, d: buf.getvalue() if n == "heading/union_norms.npy" else d)
+    sealed = tmp_path / "sealed.route"
+    edit_header(bad, sealed, lambda h: h["arrays"]["heading/union_norms"].update(
+        sha256=hashlib.sha256(flipped.tobytes()).hexdigest()))
+    assert_load_fails(sealed, "union_norms must be finite and >= 0")
+
+
 def test_pooled_keyframes_are_the_windows_own_descriptors(synthetic_runs: Any) -> None:
     """Cut from the union template and pooled, each path's keyframe is the descriptor its own
     window gives (the cells average the same pixels), to float rounding."""

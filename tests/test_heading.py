@@ -263,3 +263,25 @@ def test_blend_searches_moves_and_mixes_two_curves() -> None:
     assert blend_searches(a, b, 0, 0, 1.0).offset == pytest.approx(20.0, abs=0.05)
     moved = blend_searches(a, b, 5, 5, 0.0)
     assert moved.offset == pytest.approx(15.0, abs=0.05) and moved.offsets[0] == -45
+
+
+def test_blend_searches_mixes_on_the_offsets_both_reach() -> None:
+    """Unbroken ranges of offsets (sliced) and broken ones (intersected) mix alike: on the
+    offsets both moved curves reach, and nowhere else."""
+    from gisthoming.heading import _best, blend_searches
+
+    rng = np.random.default_rng(3)
+    full = np.arange(-30, 31, dtype=np.int64)
+    broken = np.concatenate([full[:20], full[25:]])
+    sa = rng.random(full.size).astype(np.float32)
+    sb = rng.random(full.size).astype(np.float32)
+    for ob in (full, broken):
+        a, b = _best(sa, full), _best(sb[np.isin(full, ob)], ob)
+        got = blend_searches(a, b, 3, -4, 0.25)
+        common = np.intersect1d(full + 3, ob - 4)
+        np.testing.assert_array_equal(got.offsets, common)
+        want = 0.75 * sa[np.searchsorted(full + 3, common)] + 0.25 * b.similarity[
+            np.searchsorted(ob - 4, common)]
+        np.testing.assert_allclose(got.similarity, want, rtol=1e-6)
+    apart = blend_searches(_best(sa, full), _best(sb, full), 100, -100, 0.5)
+    np.testing.assert_array_equal(apart.offsets, full + 100)  # nothing in common: a alone

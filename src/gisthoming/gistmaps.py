@@ -190,8 +190,7 @@ class GistMaps:
         if self.blank:
             return [np.zeros(len(x), dtype=np.float32) for x in lefts]
         n_cols, n_rows = columns or self.grid[0], self.grid[1]
-        rel = self.cell_edges(0, window_width, n_cols)
-        widths = np.diff(rel)
+        rel, widths, uniform = _cell_widths(n_cols, window_width)
         f = self.integral.shape[0]
         p = len(keyframes)
         # keys[p, c] = keyframe p's entries of grid column c, in the (filter, row) order of
@@ -199,8 +198,8 @@ class GistMaps:
         keys = keyframes.reshape(p, f, n_cols, n_rows).transpose(0, 2, 1, 3).reshape(p, n_cols, -1)
         cols = np.arange(n_cols)[:, None]
         out = []
-        if np.all(widths == widths[0]):
-            means, energy = self._cell_means(int(widths[0]))
+        if uniform:
+            means, energy = self._cell_means(uniform)
             q = (keys.reshape(p * n_cols, -1) @ means).reshape(p, n_cols, -1)  # every position
             for k, x in enumerate(lefts):
                 idx = x[None, :] + rel[:-1, None]  # (C, n) left edge of each cell
@@ -262,15 +261,14 @@ class GistMaps:
         keys = templates if transformed else normalize_descriptors(templates, f, n_cols, n_rows)
         # keys[p, c] = template p's grid column c, in the (filter, row) order of the maps.
         keys = keys.reshape(p, f, n_cols, n_rows).transpose(0, 2, 1, 3).reshape(p, n_cols, -1)
-        rel = self.cell_edges(0, window_width, n_cols)
-        widths = np.diff(rel)
+        rel, widths, uniform = _cell_widths(n_cols, window_width)
         den = self._centred_energy(window_width, n_cols)  # (W - window_width + 1,)
         n = den.size
         # num[k, x]: template k against the window at left edge x, for every x.
-        if np.all(widths == widths[0]):
+        if uniform:
             # Cells of one width w side by side: the window at x reads column c of the cell
             # means at x + c * w, so the sum over columns is a strided (diagonal) view.
-            w = int(widths[0])
+            w = uniform
             unit = self._unit_cell_means(w)[0]
             x_len = unit.shape[1]
             q = np.matmul(keys.reshape(p * n_cols, -1), unit)  # (P * C, positions)
@@ -300,11 +298,10 @@ class GistMaps:
         """
         key = (window_width, n_cols)
         if key not in self._centred_cache:
-            rel = _cell_offsets(n_cols, window_width)
-            widths = np.diff(rel)
+            rel, widths, uniform = _cell_widths(n_cols, window_width)
             n = self.width - window_width + 1
-            if np.all(widths == widths[0]):
-                w = int(widths[0])
+            if uniform:
+                w = uniform
                 unit, unit_energy = self._unit_cell_means(w)
                 item = unit.itemsize
                 total = as_strided(
@@ -349,20 +346,25 @@ class GistMaps:
         if self.blank:
             return np.zeros((len(keyframes), len(lefts)), dtype=np.float32)
         n_cols, n_rows = self.grid
-        rel = self.cell_edges(0, window_width)
-        widths = np.diff(rel)
+        rel, widths, uniform = _cell_widths(n_cols, window_width)
         f = self.integral.shape[0]
         keys = (
             keyframes.reshape(len(keyframes), f, n_cols, n_rows)
             .transpose(0, 2, 1, 3)
             .reshape(len(keyframes), -1)
         )  # (n, C*F*R), grid column by grid column
-        cells = np.empty((n_cols, f * n_rows, len(lefts)), dtype=np.float32)
-        den = np.zeros(len(lefts), dtype=np.float64)
-        for c in range(n_cols):
-            means, energy = self._cell_means(int(widths[c]))
-            cells[c] = means[:, lefts + rel[c]]
-            den += energy[lefts + rel[c]]
+        if uniform:  # one gather: cells[c, :, j] = the cell means at lefts[j] + rel[c]
+            means, energy = self._cell_means(uniform)
+            idx = rel[:-1, None] + np.asarray(lefts)[None, :]  # (C, m)
+            cells = np.ascontiguousarray(means[:, idx].transpose(1, 0, 2))
+            den = energy[idx].sum(axis=0, dtype=np.float64)
+        else:
+            cells = np.empty((n_cols, f * n_rows, len(lefts)), dtype=np.float32)
+            den = np.zeros(len(lefts), dtype=np.float64)
+            for c in range(n_cols):
+                means, energy = self._cell_means(int(widths[c]))
+                cells[c] = means[:, lefts + rel[c]]
+                den += energy[lefts + rel[c]]
         num = keys @ cells.reshape(-1, len(lefts))
         sim = np.clip(num / np.sqrt(np.maximum(den, _EPS))[None, :], -1.0, 1.0)
         return np.asarray(sim, dtype=np.float32)
@@ -405,6 +407,15 @@ def _inverse_widths(n_cols: int, window_width: int) -> FloatArray:
     inv = (1.0 / np.diff(_cell_offsets(n_cols, window_width))).astype(np.float32)
     inv.flags.writeable = False
     return inv
+
+
+@functools.lru_cache(maxsize=64)
+def _cell_widths(n_cols: int, window_width: int) -> tuple[IntArray, IntArray, int]:
+    """Cell edges (as :func:`_cell_offsets`), widths, and the common width (0 if they differ)."""
+    rel = _cell_offsets(n_cols, window_width)
+    widths = np.diff(rel)
+    widths.flags.writeable = False
+    return rel, widths, int(widths[0]) if bool(np.all(widths == widths[0])) else 0
 
 
 @functools.lru_cache(maxsize=64)

@@ -258,11 +258,24 @@ def blend_searches(a: HeadingSearch, b: HeadingSearch, shift_a: float, shift_b: 
     """
     oa = a.offsets + round(shift_a)
     ob = b.offsets + round(shift_b)
+    if _contiguous(oa) and _contiguous(ob):  # the usual case: slices of both
+        lo, hi = max(int(oa[0]), int(ob[0])), min(int(oa[-1]), int(ob[-1]))
+        if hi < lo:
+            return _best(a.similarity, oa)
+        sa = a.similarity[lo - int(oa[0]) : hi - int(oa[0]) + 1]
+        sb = b.similarity[lo - int(ob[0]) : hi - int(ob[0]) + 1]
+        sim = (1.0 - u) * sa + u * sb
+        return _best(sim.astype(np.float32), np.arange(lo, hi + 1, dtype=np.int64))
     common, ia, ib = np.intersect1d(oa, ob, assume_unique=True, return_indices=True)
     if common.size == 0:
         return _best(a.similarity, oa)
     sim = (1.0 - u) * a.similarity[ia] + u * b.similarity[ib]
     return _best(sim.astype(np.float32), common.astype(np.int64))
+
+
+def _contiguous(offsets: IntArray) -> bool:
+    """Whether increasing integer ``offsets`` are one unbroken run (and not empty)."""
+    return offsets.size > 0 and int(offsets[-1]) - int(offsets[0]) + 1 == offsets.size
 
 
 def weighted_mean_offset(searches: Sequence[HeadingSearch]) -> float:

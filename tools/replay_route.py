@@ -22,6 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from gisthoming.config import Config
+from gisthoming.errors import GisthomingError
 from gisthoming.localize import BeliefLocalizer
 from gisthoming.repeat import Repeater
 from gisthoming.sim.engine import Simulator
@@ -29,21 +30,27 @@ from gisthoming.sim.experiment import builtin_scenes
 from gisthoming.sim.robot import Pose, offset_pose
 from gisthoming.sim.runs import TrialConfig, render_rows, saved_route, teach_run
 from gisthoming.sim.scoring import Polyline
+from gisthoming.sim.worlds import ENDINGS, SCENARIOS
 
 
 def main() -> None:
     """Replay the route and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenario")
-    parser.add_argument("--ending", default="corridor")
+    parser.add_argument("scenario", choices=SCENARIOS)
+    parser.add_argument("--ending", choices=ENDINGS, default="corridor")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--light", choices=("repeat", "teach"), default="repeat")
     parser.add_argument("--lateral", type=float, default=0.0, help="sideways offset, m")
     parser.add_argument("--every", type=float, default=5.0, help="metres per table row")
     args = parser.parse_args()
+    if args.seed < 0 or not args.every > 0 or not abs(args.lateral) < 2:
+        parser.error("--seed must be >= 0, --every > 0 and --lateral within 2 m")
 
-    teach_scene, repeat_scene = builtin_scenes(args.scenario, seed=args.seed,
-                                               ending=args.ending)
+    try:
+        teach_scene, repeat_scene = builtin_scenes(args.scenario, seed=args.seed,
+                                                   ending=args.ending)
+    except GisthomingError as exc:
+        parser.error(str(exc))
     trial, cfg = TrialConfig(), Config()
     with Simulator(teach_scene, trial.camera, rows=render_rows(trial, cfg.image)) as sim:
         taught = teach_run(sim, cfg, trial, seed=args.seed)

@@ -22,7 +22,6 @@ import numpy as np
 from tqdm import tqdm
 
 from gisthoming.config import Config
-from gisthoming.errors import GisthomingError
 from gisthoming.localize import BeliefLocalizer
 from gisthoming.repeat import Repeater
 from gisthoming.sim.engine import Simulator
@@ -46,14 +45,12 @@ def main() -> None:
     if args.seed < 0 or not args.every > 0 or not abs(args.lateral) < 2:
         parser.error("--seed must be >= 0, --every > 0 and --lateral within 2 m")
 
-    try:
-        teach_scene, repeat_scene = builtin_scenes(args.scenario, seed=args.seed,
-                                                   ending=args.ending)
-    except GisthomingError as exc:
-        parser.error(str(exc))
+    teach_scene, repeat_scene = builtin_scenes(args.scenario, seed=args.seed,
+                                               ending=args.ending)
     trial, cfg = TrialConfig(), Config()
-    with Simulator(teach_scene, trial.camera, rows=render_rows(trial, cfg.image)) as sim:
-        taught = teach_run(sim, cfg, trial, seed=args.seed)
+    with (Simulator(teach_scene, trial.camera, rows=render_rows(trial, cfg.image)) as sim,
+          tqdm(desc="teach", unit="frame", leave=False) as bar):
+        taught = teach_run(sim, cfg, trial, seed=args.seed, progress=bar)
     route, _ = saved_route(taught.route)  # as a robot gets it
     poses = taught.trajectory
     along = Polyline(poses).project(poses[:, :2])[1]

@@ -104,6 +104,7 @@ LAYERS: dict[str, int] = {
     "sim.source": TOOLS,
     "sim.plots": TOOLS,
     "sim.parallel": TOOLS,
+    "sim.teachpool": TOOLS,
     "sim.sweep": TOOLS,
     "sim.loopbench": TOOLS,
     "ros2": TOOLS,

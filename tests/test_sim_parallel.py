@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import socket
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,9 +13,13 @@ import pytest
 pytest.importorskip("mujoco")
 
 from gisthoming.cli import main
-from gisthoming.sim.engine import CameraConfig
+from gisthoming.config import Config
+from gisthoming.gistmaps import GistMaps
+from gisthoming.sim import runs, teachpool
+from gisthoming.sim.engine import CameraConfig, Simulator
 from gisthoming.sim.experiment import Report, builtin_scenes, run_experiment
 from gisthoming.sim.runs import TrialConfig
+from gisthoming.teach import Teacher
 
 pytestmark = pytest.mark.slow  # closed-loop runs
 
@@ -42,6 +48,44 @@ def test_trials_in_two_processes_are_the_serial_trials(serial: Report) -> None:
     assert parallel.settings["jobs"] == 2
     # The trials differ from each other (so equality above says something).
     assert not np.array_equal(serial.trials[0].trajectory[:20], serial.trials[1].trajectory[:20])
+
+
+def _same_fields(a: Any, b: Any) -> None:
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y, err_msg=f.name)
+        elif f.name != "metadata":  # the time it was made
+            assert x == y, f.name
+
+
+def test_teach_frames_rendered_in_two_processes_make_the_serial_route(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(runs, "PARALLEL_TEACH_FRAMES", 0)  # this short drive too
+    scene, _ = builtin_scenes("hallway", length_m=1.5)
+    taught = []
+    for jobs in (1, 2):
+        with Simulator(scene, TC.camera, rows=runs.render_rows(TC, Config().image)) as sim:
+            taught.append(runs.teach_run(sim, trial=TC, seed=0, jobs=jobs))
+    serial, parallel = taught
+    assert parallel.timing.frames == serial.timing.frames > teachpool.CHUNK  # two chunks
+    np.testing.assert_array_equal(serial.trajectory, parallel.trajectory)
+    assert serial.collisions == parallel.collisions
+    assert serial.route.n_frames == parallel.route.n_frames == serial.timing.frames
+    for a, b in zip(serial.route.paths, parallel.route.paths, strict=True):
+        _same_fields(a, b)
+    _same_fields(serial.route.motion, parallel.route.motion)
+    np.testing.assert_array_equal(serial.route.view_yaw_px, parallel.route.view_yaw_px)
+    assert parallel.timing.render_s > 0 and parallel.timing.gisthoming_s > 0
+    with pytest.raises(ValueError, match="jobs must be >= 1"):
+        runs.teach_run(sim, trial=TC, jobs=0)
+
+
+def test_teacher_refuses_maps_of_another_configuration() -> None:
+    teacher = Teacher()
+    maps = GistMaps(np.zeros((20, 4, 101), np.float32), (4, 4), blank=False)
+    with pytest.raises(ValueError, match="do not come from this configuration"):
+        teacher.add_maps(maps, (640, 480))
 
 
 def test_trials_on_a_local_dask_cluster_are_the_serial_trials(serial: Report) -> None:
@@ -85,7 +129,7 @@ def test_json_reports_where_the_time_goes(capsys: pytest.CaptureFixture[str]) ->
     assert d["gisthoming_ms_per_frame"] > 0 and d["render_ms_per_frame"] > 0
     assert d["gisthoming_ms_per_frame"] == d["timing"]["repeat"]["gisthoming_ms"]
     wall = d["timing"]["repeat_wall_seconds"]
-    assert wall > 0 and d["settings"]["jobs"] == 2
+    assert wall > 0 and d["settings"]["jobs"] == 2 and d["settings"]["teach_jobs"] == 2
 
 
 class _Count:

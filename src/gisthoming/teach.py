@@ -223,11 +223,41 @@ class Teacher:
         """
         working, _ = working_image(image, self.config.image)
         size = (int(image.shape[1]), int(image.shape[0]))
+        return self.add_maps(self.extractor.maps(working), size, timestamp=timestamp,
+                             forward_speed=forward_speed, turn_rate=turn_rate)
+
+    @single_threaded
+    def add_maps(
+        self,
+        maps: GistMaps,
+        input_size: tuple[int, int],
+        *,
+        timestamp: float | None = None,
+        forward_speed: float | None = None,
+        turn_rate: float | None = None,
+    ) -> TeachStep:
+        """Add one frame by its gist maps, computed elsewhere (e.g. in another process).
+
+        ``maps`` must come from a :class:`~gisthoming.gist.GistExtractor` of this teacher's
+        configuration (:attr:`extractor`) applied to the frame's working image
+        (:func:`~gisthoming.preprocess.working_image`); ``input_size`` is the frame's
+        ``(width, height)``. :meth:`add` is ``add_maps`` of the frame's own maps.
+
+        Raises
+        ------
+        ValueError
+            If the maps are not of this configuration's shape.
+        """
+        want = (self.config.gist.n_filters, self.config.gist.grid[1], self.extractor.width + 1)
+        if maps.integral.shape != want or tuple(maps.grid) != tuple(self.config.gist.grid):
+            raise ValueError(f"gist maps of shape {maps.integral.shape} (grid {maps.grid}) do "
+                             f"not come from this configuration (shape {want}, grid "
+                             f"{self.config.gist.grid})")
+        size = (int(input_size[0]), int(input_size[1]))
         if self._input_size is None:
             self._input_size = size
         elif size != self._input_size:
             self._sizes_differ += 1
-        maps = self.extractor.maps(working)
         if maps.blank:
             self._blank += 1
             return TeachStep(self._n, (False,) * len(self._paths), True)

@@ -137,8 +137,8 @@ def add_subcommand(sub: Any) -> None:
                    '{"control.integral_s": [0, 10]}; every combination is taught and repeated '
                    "with the same trials, one table row each")
     s.add_argument("--jobs", type=int, metavar="N",
-                   help="repeat the trials in N processes (default: the machine's cores); the "
-                   "numbers are those of a serial run")
+                   help="repeat the trials, and render the teach run's frames, in N processes "
+                   "(default: the machine's cores); the numbers are those of a serial run")
     s.add_argument("--scheduler", metavar="ADDRESS",
                    help="repeat the trials on a Dask cluster (e.g. tcp://10.0.0.5:8786; needs "
                    "the 'cluster' extra, and gisthoming on the workers)")
@@ -264,7 +264,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         connect(args.scheduler).close()  # fail now, not after the teach run
     from gisthoming.sim.parallel import default_jobs
 
-    jobs = min(args.jobs or default_jobs(), args.trials)
+    teach_jobs = args.jobs or default_jobs()
+    jobs = min(teach_jobs, args.trials)
     tc = trial_config(args)
     changes: dict[str, Any] = {}
     if args.paths is not None:
@@ -310,7 +311,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             ending=ending or "corridor",
         )
     if args.grid is not None:
-        return _sweep(args, config, tc, teach_scene, repeat_scene, ending, jobs)
+        return _sweep(args, config, tc, teach_scene, repeat_scene, ending, jobs, teach_jobs)
     recorders: list[DashboardRecorder] = []
     viewers: list[Observer] = []
 
@@ -331,7 +332,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                 progress=progress_factory(args.quiet),
                                 watch=watch if args.video or args.view else None,
                                 ending=ending, jobs=jobs, scheduler=args.scheduler,
-                                method=method, baseline=baseline)
+                                method=method, baseline=baseline, teach_jobs=teach_jobs)
     except BaseException:
         for r in recorders:
             r.discard()
@@ -367,7 +368,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace, config: Any, tc: Any, teach_scene: Any, repeat_scene: Any,
-           ending: str | None, jobs: int) -> int:
+           ending: str | None, jobs: int, teach_jobs: int) -> int:
     """``--grid``: one run per combination of values; print one table; exit 0 when all ran."""
     from gisthoming.sim.experiment import run_experiment
     from gisthoming.sim.sweep import (
@@ -389,7 +390,8 @@ def _sweep(args: argparse.Namespace, config: Any, tc: Any, teach_scene: Any, rep
         reports.append(run_experiment(teach_scene, repeat_scene, trials=args.trials,
                                       seed=args.seed, config=cfg, trial=tc,
                                       progress=progress_factory(args.quiet), ending=ending,
-                                      jobs=jobs, scheduler=args.scheduler))
+                                      jobs=jobs, scheduler=args.scheduler,
+                                      teach_jobs=teach_jobs))
     rows = sweep_rows(points, reports)
     if args.output:
         from gisthoming.jsonio import write_json_atomic

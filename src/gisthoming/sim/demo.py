@@ -25,6 +25,7 @@ from gisthoming.errors import GisthomingError
 from gisthoming.route import Route
 from gisthoming.routefile import save_route
 from gisthoming.sim.experiment import builtin_scenes, run_experiment
+from gisthoming.sim.parallel import default_jobs
 from gisthoming.sim.runs import TrialConfig
 
 DEFAULT_SCENARIO = "turn"
@@ -95,7 +96,8 @@ def run_sim_demo(out: Path, *, scenario: str = DEFAULT_SCENARIO, quiet: bool = F
 
     try:
         report = run_experiment(teach_scene, repeat_scene, trials=1, seed=seed, config=config,
-                                trial=tc, progress=progress, watch=watch)
+                                trial=tc, progress=progress, watch=watch,
+                                teach_jobs=default_jobs())
     except BaseException:
         for r in recorders:
             r.discard()

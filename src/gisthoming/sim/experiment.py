@@ -254,6 +254,7 @@ def run_experiment(
     scheduler: str | None = None,
     method: str = "gisthoming",
     baseline: BaselineTeacher | None = None,
+    teach_jobs: int | None = None,
 ) -> Report:
     """Teach ``teach_scene`` once and repeat it ``trials`` times in ``repeat_scene``.
 
@@ -287,11 +288,16 @@ def run_experiment(
         The method's name for the report (``config`` is the thesis's for ``thesis``).
     baseline : BaselineTeacher, optional
         Teach and repeat this baseline method instead of gisthoming (on whole frames).
+    teach_jobs : int, optional
+        Render the teach run's frames and compute their gist maps in this many processes
+        (:func:`~gisthoming.sim.runs.teach_run`; default ``jobs``); the route is that of a
+        serial run.
     """
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
-    if jobs < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    teach_jobs = jobs if teach_jobs is None else teach_jobs
+    if jobs < 1 or teach_jobs < 1:
+        raise ValueError(f"jobs and teach_jobs must be >= 1, got {jobs} and {teach_jobs}")
     tc = trial or TrialConfig()
     if baseline is not None:
         if watch is not None:
@@ -302,7 +308,8 @@ def run_experiment(
         expected = int(Polyline(teach_scene.waypoints).length * tc.camera.rate_hz / tc.teach_speed)
         bar = progress(expected, "teach") if progress else None
         try:
-            taught = teach_run(sim, cfg, tc, seed=seed, progress=bar, baseline=baseline)
+            taught = teach_run(sim, cfg, tc, seed=seed, progress=bar, baseline=baseline,
+                               jobs=teach_jobs)
         finally:
             if bar is not None:
                 bar.close()
@@ -365,6 +372,7 @@ def run_experiment(
         "paths": list(taught.route.config.teach.path_offsets),
         "repeat": _plain(dataclasses.asdict(repeat or taught.route.config.repeat)),
         "jobs": 1 if scheduler is not None else jobs,
+        "teach_jobs": teach_jobs,
         "scheduler": scheduler,
     }
     if taught.baseline is not None:

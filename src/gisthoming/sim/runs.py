@@ -45,9 +45,14 @@ from gisthoming.routefile import load_route, save_route
 from gisthoming.sim.engine import CameraConfig, Simulator, band_rows
 from gisthoming.sim.robot import DiffDrive, DriveConfig, PathFollower, Pose, offset_pose, start_pose
 from gisthoming.sim.scoring import Polyline, SuccessCriteria, TrialScore, score_trial
+from gisthoming.sim.teachpool import MapsJob, teach_maps
 from gisthoming.teach import Teacher
 
 FloatArray = NDArray[np.float64]
+
+#: Teach drives of fewer frames than this are rendered in the calling process even with
+#: ``jobs`` > 1 (starting the workers and building their worlds would cost more than it saves).
+PARALLEL_TEACH_FRAMES = 300
 
 #: A belief within this distance of the truth (along the route) counts as localized.
 LOCALIZED_M = 1.0
@@ -384,6 +389,7 @@ def teach_run(
     progress: Any = None,
     metadata: dict[str, Any] | None = None,
     baseline: BaselineTeacher | None = None,
+    jobs: int = 1,
 ) -> TeachRun:
     """Drive the waypoints under ground-truth control and teach a route from the camera.
 
@@ -403,7 +409,14 @@ def teach_run(
     baseline : BaselineTeacher, optional
         Also teaches a baseline method from the same frames, with the base's odometry
         (:attr:`~gisthoming.sim.robot.DiffDrive.odometry_m`) and the velocities sent.
+    jobs : int
+        Processes that render the frames and compute their gist maps
+        (:mod:`~gisthoming.sim.teachpool`; the drive does not depend on the frames, so it is
+        driven first). The route is the one ``jobs=1`` gives. A baseline, and a drive of
+        fewer than :data:`PARALLEL_TEACH_FRAMES` frames, are taught in this process.
     """
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
     tc = trial or TrialConfig()
     cfg = sim_config(config or Config(), tc)
     teacher = Teacher(cfg)
@@ -414,8 +427,22 @@ def teach_run(
     timing, poses, collisions = Timing(), [], 0
     odometry = 0.0
     t_start = time.perf_counter()
+    expected = int(follower.path.length / (tc.teach_speed * dt))
+    elsewhere = jobs > 1 and baseline is None and expected >= PARALLEL_TEACH_FRAMES
+    driven: list[tuple[Pose, float, float, float]] = []  # pose, stamp, speed, turn rate
     for k in range(longest):
         pose = drive.pose
+        if elsewhere:
+            sim.set_pose(pose)
+            hit = sim.collides()
+            command = follower.command(pose)
+            driven.append((pose, k * dt, command.linear, command.angular))
+            collisions += hit
+            poses.append(pose.as_array())
+            if follower.done(pose):
+                break
+            drive.step(command, dt)
+            continue
         image, hit = _look(sim, pose, timing)
         collisions += hit
         t1 = time.perf_counter()
@@ -435,6 +462,23 @@ def teach_run(
         if follower.done(pose):
             break
         drive.step(command, dt)
+    if elsewhere:
+        tcfg = teacher.config
+        job = MapsJob(sim.scene, sim.camera, sim.rows, tcfg.image, tcfg.gist,
+                      tcfg.teach.window[1])
+        frames = teach_maps(job, [d[0] for d in driven], jobs)
+        for (_, stamp, speed, turn), (got, render_s, maps_s) in zip(driven, frames,
+                                                                    strict=True):
+            t1 = time.perf_counter()
+            if tc.record_motion:
+                teacher.add_maps(got.maps, got.input_size, timestamp=stamp,
+                                 forward_speed=speed, turn_rate=turn)
+            else:
+                teacher.add_maps(got.maps, got.input_size, timestamp=stamp)
+            timing.render_s += render_s
+            timing.gisthoming_s += maps_s + time.perf_counter() - t1
+            if progress is not None:
+                progress.update(1)
     timing.frames = len(poses)
     timing.total_s = time.perf_counter() - t_start
     meta = {"source": f"simulated world {sim.scene.name!r}", "lighting": sim.scene.lighting}

@@ -432,33 +432,29 @@ def teach_run(
     driven: list[tuple[Pose, float, float, float]] = []  # pose, stamp, speed, turn rate
     for k in range(longest):
         pose = drive.pose
-        if elsewhere:
+        if elsewhere:  # the frame is rendered later, in a worker
             sim.set_pose(pose)
-            hit = sim.collides()
+            collisions += sim.collides()
             command = follower.command(pose)
             driven.append((pose, k * dt, command.linear, command.angular))
-            collisions += hit
-            poses.append(pose.as_array())
-            if follower.done(pose):
-                break
-            drive.step(command, dt)
-            continue
-        image, hit = _look(sim, pose, timing)
-        collisions += hit
-        t1 = time.perf_counter()
-        command = follower.command(pose)
-        if baseline is not None:
-            baseline.add(image, drive.odometry_m - odometry, command.linear, command.angular)
-            odometry = drive.odometry_m
-        if tc.record_motion:
-            teacher.add(image, timestamp=k * dt, forward_speed=command.linear,
-                        turn_rate=command.angular)
         else:
-            teacher.add(image, timestamp=k * dt)
-        timing.gisthoming_s += time.perf_counter() - t1
+            image, hit = _look(sim, pose, timing)
+            collisions += hit
+            t1 = time.perf_counter()
+            command = follower.command(pose)
+            if baseline is not None:
+                baseline.add(image, drive.odometry_m - odometry, command.linear,
+                             command.angular)
+                odometry = drive.odometry_m
+            if tc.record_motion:
+                teacher.add(image, timestamp=k * dt, forward_speed=command.linear,
+                            turn_rate=command.angular)
+            else:
+                teacher.add(image, timestamp=k * dt)
+            timing.gisthoming_s += time.perf_counter() - t1
+            if progress is not None:
+                progress.update(1)
         poses.append(pose.as_array())
-        if progress is not None:
-            progress.update(1)
         if follower.done(pose):
             break
         drive.step(command, dt)

@@ -7,7 +7,7 @@ in parallel. :func:`teach_maps` sends the poses, in chunks, to ``jobs`` local pr
 renders every pose of its chunks and computes the frame's gist maps
 (:meth:`~gisthoming.gist.GistExtractor.maps`); the maps come back in the order of the poses,
 for :meth:`~gisthoming.teach.Teacher.add_maps`. Rendering is deterministic, so the route is
-the one a serial teach run gives, byte for byte.
+the one a serial teach run gives, array for array.
 """
 
 from __future__ import annotations

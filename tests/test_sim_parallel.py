@@ -81,6 +81,18 @@ def test_teach_frames_rendered_in_two_processes_make_the_serial_route(
         runs.teach_run(sim, trial=TC, jobs=0)
 
 
+def test_teach_workers_that_cannot_build_the_world_are_one_error() -> None:
+    from gisthoming.sim.engine import SceneSource
+    from gisthoming.sim.errors import SimulationError
+    from gisthoming.sim.robot import Pose
+
+    cfg = Config()
+    broken = SceneSource("broken", np.zeros((2, 2)), mjcf="<mujoco><nonsense/></mujoco>")
+    job = teachpool.MapsJob(broken, TC.camera, None, cfg.image, cfg.gist, cfg.teach.window[1])
+    with pytest.raises(SimulationError, match="cannot build world 'broken'"):
+        list(teachpool.teach_maps(job, [Pose(0.0, 0.0, 0.0)] * 3, jobs=2))
+
+
 def test_teacher_refuses_maps_of_another_configuration() -> None:
     teacher = Teacher()
     maps = GistMaps(np.zeros((20, 4, 101), np.float32), (4, 4), blank=False)

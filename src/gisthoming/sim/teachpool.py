@@ -17,6 +17,7 @@ import concurrent.futures as cf
 import multiprocessing
 import time
 from collections.abc import Iterator, Sequence
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from gisthoming.gist import GistExtractor
 from gisthoming.gistmaps import GistMaps
 from gisthoming.preprocess import working_image
 from gisthoming.sim.engine import CameraConfig, SceneSource, Simulator
+from gisthoming.sim.errors import SimulationError
 from gisthoming.sim.robot import Pose
 
 #: Poses per task sent to a worker (large enough that a task outweighs its messages).
@@ -53,13 +55,17 @@ class FrameMaps:
     input_size: tuple[int, int]
 
 
-# The worker's world and extractor, built once by the pool's initializer.
-_worker: tuple[Simulator, GistExtractor, ImageConfig] | None = None
+# The worker's world and extractor, built once by the pool's initializer, or why it could not.
+_worker: tuple[Simulator, GistExtractor, ImageConfig] | SimulationError | None = None
 
 
 def _install(job: MapsJob) -> None:
     global _worker
-    sim = Simulator(job.scene, job.camera, rows=job.rows)
+    try:
+        sim = Simulator(job.scene, job.camera, rows=job.rows)
+    except SimulationError as exc:  # raised by the tasks: one message, in the caller
+        _worker = exc
+        return
     atexit.register(sim.close)
     _worker = (sim, GistExtractor(job.image, job.gist, job.window_height), job.image)
 
@@ -67,6 +73,8 @@ def _install(job: MapsJob) -> None:
 def _chunk_maps(poses: NDArray[np.float64]) -> tuple[list[FrameMaps], float, float]:
     """Render each ``(x, y, yaw)`` row and compute its maps; seconds rendering and computing."""
     assert _worker is not None, "the pool's initializer builds the world"
+    if isinstance(_worker, SimulationError):
+        raise _worker
     sim, extractor, image_cfg = _worker
     out, render_s, maps_s = [], 0.0, 0.0
     for x, y, yaw in poses:
@@ -93,6 +101,8 @@ def teach_maps(job: MapsJob, poses: Sequence[Pose], jobs: int
     ------
     ValueError
         If ``jobs`` < 1.
+    SimulationError
+        If a worker cannot build the world or its renderer, or the workers stop.
     """
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
@@ -103,7 +113,12 @@ def teach_maps(job: MapsJob, poses: Sequence[Pose], jobs: int
     with cf.ProcessPoolExecutor(max_workers=min(jobs, len(chunks)),
                                 mp_context=multiprocessing.get_context("spawn"),
                                 initializer=_install, initargs=(job,)) as pool:
-        for frames, render_s, maps_s in pool.map(_chunk_maps, chunks):
-            n = max(1, len(frames))
-            for f in frames:
-                yield f, render_s / n, maps_s / n
+        try:
+            for frames, render_s, maps_s in pool.map(_chunk_maps, chunks):
+                n = max(1, len(frames))
+                for f in frames:
+                    yield f, render_s / n, maps_s / n
+        except BrokenProcessPool:
+            raise SimulationError(
+                f"the processes rendering the teach run of world {job.scene.name!r} stopped; "
+                "--jobs 1 renders it in this process") from None

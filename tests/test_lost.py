@@ -117,6 +117,24 @@ def test_the_index_finds_a_taught_view_and_is_calibrated(moving_route: Route) ->
     assert index.scale > 0 and index.rows.shape == (3, index.n_segments, index.dims)
 
 
+def test_the_index_scores_each_segment_by_its_best_shift() -> None:
+    """Scores: for each segment, the best over the shifts of the paths' mean correlation of
+    projected view and projected mean (here against the definition, computed directly)."""
+    rng = np.random.default_rng(4)
+    means = [rng.random((40, 24)) for _ in range(3)]
+    index = RouteIndex(np.arange(40) * 3, means, means, 8)
+    views = [rng.random((5, 24)) for _ in range(3)]
+
+    def unit(x: np.ndarray) -> np.ndarray:
+        y = (x - index.centre) @ index.basis.T
+        return y / np.linalg.norm(y, axis=-1, keepdims=True)
+
+    corr = np.mean([unit(v) @ unit(m).T for v, m in zip(views, means, strict=True)], axis=0)
+    np.testing.assert_allclose(index.scores(views), corr.max(axis=0), atol=1e-5)
+    best = [int(np.argmax(corr[:, s])) for s in range(40)]
+    assert len(set(best)) > 1  # the best shift differs between segments
+
+
 # --- in the Repeater and the robot loop --------------------------------------------------------
 
 def test_start_anywhere_stands_still_until_the_place_is_found(

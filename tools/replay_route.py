@@ -26,6 +26,7 @@ from gisthoming.localize import BeliefLocalizer
 from gisthoming.repeat import Repeater
 from gisthoming.sim.engine import Simulator
 from gisthoming.sim.experiment import builtin_scenes
+from gisthoming.sim.parallel import default_jobs
 from gisthoming.sim.robot import Pose, offset_pose
 from gisthoming.sim.runs import TrialConfig, render_rows, saved_route, teach_run
 from gisthoming.sim.scoring import Polyline
@@ -50,7 +51,7 @@ def main() -> None:
     trial, cfg = TrialConfig(), Config()
     with (Simulator(teach_scene, trial.camera, rows=render_rows(trial, cfg.image)) as sim,
           tqdm(desc="teach", unit="frame", leave=False) as bar):
-        taught = teach_run(sim, cfg, trial, seed=args.seed, progress=bar)
+        taught = teach_run(sim, cfg, trial, seed=args.seed, progress=bar, jobs=default_jobs())
     route, _ = saved_route(taught.route)  # as a robot gets it
     poses = taught.trajectory
     along = Polyline(poses).project(poses[:, :2])[1]

@@ -158,7 +158,12 @@ class RouteIndex:
         # (P d, n): each path's projected views stacked, matching the side-by-side rows.
         stacked = np.concatenate([self._project(v).T for v in views]).astype(np.float32)
         total = self._wide @ stacked  # (S, n): summed over paths
-        return np.asarray(total.max(axis=1), dtype=np.float64) / len(views)
+        # The best shift, column by column: numpy reduces each row's few values in a loop of
+        # its own, ten times slower on a long route (1.5 ms for 30,000 segments).
+        best = total[:, 0].copy()
+        for k in range(1, total.shape[1]):
+            np.maximum(best, total[:, k], out=best)
+        return np.asarray(best, dtype=np.float64) / len(views)
 
     def fit(self, views: Sequence[NDArray[np.floating]]) -> NDArray[np.float64]:
         """How well each segment fits the views, in units of how taught views fit their own.

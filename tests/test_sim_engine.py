@@ -177,6 +177,42 @@ def test_a_band_render_is_the_full_render_there_and_black_elsewhere() -> None:
             assert np.abs(wa - wb).mean() < 0.2
 
 
+def _drawn(sim: Simulator) -> set[str]:
+    """Names of the geoms in the renderer's last scene."""
+    scene = sim.renderer.scene
+    return {sim.model.geom(int(scene.geoms[i].objid)).name for i in range(scene.ngeom)
+            if scene.geoms[i].objtype == 5}  # mjOBJ_GEOM
+
+
+def test_culling_draws_only_geoms_in_view_and_changes_no_pixel() -> None:
+    from gisthoming.config import ImageConfig
+    from gisthoming.sim.engine import band_rows
+
+    cam = CameraConfig(width=320, height=240, hfov_deg=60.0)
+    scene = SceneSource(name="probe", waypoints=np.array([[0.0, 0.0], [1.0, 0.0]]), mjcf=WORLD)
+    for rows in (None, band_rows(cam, ImageConfig())):
+        with (Simulator(scene, cam, rows=rows) as culled,
+              Simulator(scene, cam, rows=rows, cull=False) as full):
+            # Yaws every 5 degrees from two places: the boxes enter and leave the view's edges.
+            for x, y in ((0.0, 0.0), (1.5, 1.0)):
+                for yaw in np.radians(np.arange(0, 360, 5)):
+                    pose = Pose(x, y, float(yaw))
+                    culled.set_pose(pose)
+                    full.set_pose(pose)
+                    assert np.array_equal(culled.render(), full.render()), (x, y, yaw)
+            culled.set_pose(Pose(0.0, 0.0, 0.0))  # the red box ahead, the blue one at 90 deg
+            culled.render()
+            full.set_pose(Pose(0.0, 0.0, 0.0))
+            full.render()
+            assert "red" in _drawn(culled) and "blue" not in _drawn(culled)
+            assert {"red", "blue"} <= _drawn(full)
+            culled.set_pose(Pose(0.0, 0.0, math.pi / 2))
+            culled.render()
+            assert "blue" in _drawn(culled) and "red" not in _drawn(culled)
+            # The model's groups are left as they were.
+            assert not culled.model.geom_group.any()
+
+
 def test_a_band_must_be_centred_in_the_frame() -> None:
     scene = SceneSource(name="probe", waypoints=np.array([[0.0, 0.0], [1.0, 0.0]]), mjcf=WORLD)
     for rows in ((0, 100), (10, 130), (60, 60)):

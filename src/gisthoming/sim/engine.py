@@ -41,6 +41,8 @@ ROBOT_HALF_SIZE = (0.22, 0.2, 0.1)  # m: base box half extents (x forward, y lef
 ROBOT_BASE_Z = 0.13  # m: height of the base box's centre
 CONTACT_MARGIN_M = 0.0
 CAMERA_QUAT = (-0.5, -0.5, 0.5, 0.5)  # (w, x, y, z)
+#: The geom group a culled geom is moved to while the scene is gathered (hidden by default).
+HIDDEN_GROUP = 5
 
 
 @dataclass(frozen=True)
@@ -248,6 +250,10 @@ class Simulator:
         Render only the camera rows ``[top, bottom)`` (centred on the optical axis, as
         :func:`band_rows` gives them): :meth:`render` still returns the full frame, black
         outside the band. The rows are the pixels a full render has there, in less time.
+    cull : bool
+        Leave out of each render the geoms whose bounding spheres lie wholly outside the
+        camera's view (the same pixels: a CPU renderer pays for every geom it is given, seen
+        or not). False draws every geom, for comparison.
 
     Raises
     ------
@@ -256,7 +262,7 @@ class Simulator:
     """
 
     def __init__(self, scene: SceneSource, camera: CameraConfig | None = None, *,
-                 rows: tuple[int, int] | None = None) -> None:
+                 rows: tuple[int, int] | None = None, cull: bool = True) -> None:
         self.mujoco: Any = import_mujoco()
         mj = self.mujoco
         self.scene = scene
@@ -289,6 +295,10 @@ class Simulator:
                 f"{os.environ.get('MUJOCO_GL')}): {exc}"
             ) from exc
         self._obstacles = self._static_obstacles()
+        self._camera_id = int(self.model.camera(ROBOT_CAMERA).id)
+        self._groups = self.model.geom_group.copy()
+        # Planes have no bounding sphere (rbound 0): they are always drawn.
+        self._cullable = (self.model.geom_rbound > 0) if cull else None
         self.pose = Pose(0.0, 0.0, 0.0)
 
     def _add_robot(self, spec: Any) -> None:
@@ -378,7 +388,16 @@ class Simulator:
 
         With ``rows``, black outside the rendered band.
         """
-        self.renderer.update_scene(self.data, camera=ROBOT_CAMERA)
+        if self._cullable is None:
+            self.renderer.update_scene(self.data, camera=ROBOT_CAMERA)
+        else:
+            model = self.model
+            model.geom_group[:] = np.where(self._in_view() | ~self._cullable, self._groups,
+                                           HIDDEN_GROUP)
+            try:
+                self.renderer.update_scene(self.data, camera=ROBOT_CAMERA)
+            finally:
+                model.geom_group[:] = self._groups
         rgb = self.renderer.render()
         top, bottom = self.rows
         if (top, bottom) == (0, self.camera.height):
@@ -386,6 +405,26 @@ class Simulator:
         frame = np.zeros((self.camera.height, self.camera.width, 3), dtype=np.uint8)
         frame[top:bottom] = rgb[:, :, ::-1]
         return frame
+
+    def _in_view(self) -> NDArray[np.bool_]:
+        """Geoms whose bounding spheres reach into the camera's view frustum, shape (ngeom,).
+
+        Conservative (a sphere is kept if it reaches inside every side plane and in front of
+        the camera), so a geom left out has no pixel in the image.
+        """
+        model, data = self.model, self.data
+        rot = data.cam_xmat[self._camera_id].reshape(3, 3)  # columns: right, up, backwards
+        rel = (data.geom_xpos - data.cam_xpos[self._camera_id]) @ rot
+        x, y, depth = rel[:, 0], rel[:, 1], -rel[:, 2]
+        top, bottom = self.rows
+        ty = math.tan(math.radians(float(model.cam_fovy[self._camera_id])) / 2)
+        tx = ty * self.camera.width / (bottom - top)
+        reach = model.geom_rbound * 1.01 + 1e-3  # a margin for rounding
+        inside: NDArray[np.bool_] = (
+            (depth > -reach)
+            & (depth * tx - np.abs(x) > -reach * math.sqrt(1 + tx * tx))
+            & (depth * ty - np.abs(y) > -reach * math.sqrt(1 + ty * ty)))
+        return inside
 
     def collides(self) -> bool:
         """Whether the robot's base overlaps any obstacle at the current pose."""

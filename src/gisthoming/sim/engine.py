@@ -298,7 +298,12 @@ class Simulator:
         self._camera_id = int(self.model.camera(ROBOT_CAMERA).id)
         self._groups = self.model.geom_group.copy()
         # Planes have no bounding sphere (rbound 0): they are always drawn.
-        self._cullable = (self.model.geom_rbound > 0) if cull else None
+        self._always = (self.model.geom_rbound <= 0) if cull else None
+        # The view frustum's half-angle tangents, and each geom's reach (its bounding radius
+        # with a margin for rounding) scaled for the distance to the side planes.
+        self._tan_y = math.tan(math.radians(float(self.model.cam_fovy[self._camera_id])) / 2)
+        self._tan_x = self._tan_y * self.camera.width / (bottom - top)
+        self._reach = self.model.geom_rbound * 1.01 + 1e-3
         self.pose = Pose(0.0, 0.0, 0.0)
 
     def _add_robot(self, spec: Any) -> None:
@@ -388,11 +393,11 @@ class Simulator:
 
         With ``rows``, black outside the rendered band.
         """
-        if self._cullable is None:
+        if self._always is None:
             self.renderer.update_scene(self.data, camera=ROBOT_CAMERA)
         else:
             model = self.model
-            model.geom_group[:] = np.where(self._in_view() | ~self._cullable, self._groups,
+            model.geom_group[:] = np.where(self._in_view() | self._always, self._groups,
                                            HIDDEN_GROUP)
             try:
                 self.renderer.update_scene(self.data, camera=ROBOT_CAMERA)
@@ -412,14 +417,11 @@ class Simulator:
         Conservative (a sphere is kept if it reaches inside every side plane and in front of
         the camera), so a geom left out has no pixel in the image.
         """
-        model, data = self.model, self.data
+        data = self.data
         rot = data.cam_xmat[self._camera_id].reshape(3, 3)  # columns: right, up, backwards
         rel = (data.geom_xpos - data.cam_xpos[self._camera_id]) @ rot
         x, y, depth = rel[:, 0], rel[:, 1], -rel[:, 2]
-        top, bottom = self.rows
-        ty = math.tan(math.radians(float(model.cam_fovy[self._camera_id])) / 2)
-        tx = ty * self.camera.width / (bottom - top)
-        reach = model.geom_rbound * 1.01 + 1e-3  # a margin for rounding
+        tx, ty, reach = self._tan_x, self._tan_y, self._reach
         inside: NDArray[np.bool_] = (
             (depth > -reach)
             & (depth * tx - np.abs(x) > -reach * math.sqrt(1 + tx * tx))

@@ -98,6 +98,41 @@ def test_fast_responses_are_the_full_responses_sampled(
 
 
 @pytest.mark.parametrize("mode", ["fast", "exact"])
+def test_integral_is_the_samples_area_up_to_each_pixel_edge(mode: str) -> None:
+    """``integral[k, r, x]`` sums each sample's row-band value times the part of its sx-pixel
+    block that lies in pixel columns [0, x): brute force over samples and edges."""
+    image = ImageConfig(width=160, height=60)
+    ex = GistExtractor(image, GistConfig(mode=mode), 40)
+    rng = np.random.default_rng(11)
+    working = cv2.GaussianBlur(rng.uniform(0, 255, (60, 160)).astype(np.float32), (0, 0), 1.0)
+    mag = ex.responses(working)
+    assert mag is not None
+    rows = np.einsum("rg,fgc->frc", ex._row_weights.astype(np.float64), mag)  # (F, R, gc)
+    sx = ex.stride[1]
+    a = np.arange(mag.shape[2]) * sx - ex.pad_x + 0.5 - sx / 2.0  # each block's left edge
+    x = np.arange(image.width + 1, dtype=np.float64)
+    part = np.clip(x[:, None] - a[None, :], 0, sx) - np.clip(-a, 0, sx)[None, :]  # (W + 1, gc)
+    want = rows @ part.T
+    got = ex.maps(working).integral
+    assert got.shape == want.shape
+    assert np.abs(got - want).max() <= 2e-6 * np.abs(want).max()
+
+
+def test_maps_do_not_depend_on_the_callers_blas_threads(
+    fast: GistExtractor, synthetic_runs: tuple[SyntheticRun, SyntheticRun]
+) -> None:
+    """The same maps, bit for bit, with the caller's BLAS on one thread or on several."""
+    from threadpoolctl import threadpool_limits
+
+    working, _ = working_image(synthetic_runs[0].frames[5], ImageConfig())
+    with threadpool_limits(limits=1, user_api="blas"):
+        one = fast.maps(working).integral
+    with threadpool_limits(limits=4, user_api="blas"):
+        many = fast.maps(working).integral
+    np.testing.assert_array_equal(one, many)
+
+
+@pytest.mark.parametrize("mode", ["fast", "exact"])
 @pytest.mark.parametrize("window_width", [300, 250, 97])
 def test_similarity_curve_is_brute_force_cosine(
     mode: str, window_width: int, synthetic_runs: tuple[SyntheticRun, SyntheticRun],

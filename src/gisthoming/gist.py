@@ -189,18 +189,14 @@ class GistExtractor:
         ).astype(np.float32)  # (R, grid_rows)
         # Integral along x at every integer pixel edge 0..W: linear interpolation of the
         # cumulative sum at the sample edges (exact for samples standing for sx-wide blocks),
-        # from column 0, as one matrix over the samples: integral = rows @ _columns.
+        # from column 0 (see :meth:`maps`).
         xs = np.arange(self.grid[1]) * sx - self.pad_x + 0.5
         x0 = xs[0] - sx / 2.0
         pos = (np.arange(self.width + 1, dtype=np.float64) - x0) / sx  # in sample units
         index = np.floor(pos).astype(np.int64)
         frac = pos - index
-        interp = np.zeros((self.grid[1] + 1, self.width + 1))  # cumulative sum -> pixel edges
-        np.add.at(interp, (index, np.arange(self.width + 1)), 1.0 - frac)
-        np.add.at(interp, (index + 1, np.arange(self.width + 1)), frac)
-        interp -= interp[:, :1]
-        cumulative = sx * np.triu(np.ones((self.grid[1], self.grid[1] + 1)), k=1)
-        self._columns = (cumulative @ interp).astype(np.float32)  # (grid_cols, W + 1)
+        self._x_index = index  # (W + 1,): the sample edge at or left of each pixel edge
+        self._x_frac = frac.astype(np.float32)  # (W + 1,): how far on towards the next
         if self.fast:  # the IFFT of the folded grid is (sy * sx) times the true response
             self._row_weights /= np.float32(sy * sx)
 
@@ -276,6 +272,18 @@ class GistExtractor:
         if mag is None:
             integral = np.zeros((self.gist.n_filters, n_rows, self.width + 1), np.float32)
             return GistMaps(integral, self.gist.grid, blank=True)
-        rows = np.matmul(self._row_weights, mag)  # (F, R, grid_cols)
-        integral = np.matmul(rows, self._columns)  # (F, R, W + 1)
-        return GistMaps(integral, self.gist.grid, blank=False)
+        f, gc = mag.shape[0], mag.shape[2]
+        rows = np.matmul(self._row_weights, mag).reshape(f * n_rows, gc)  # (F * R, grid_cols)
+        # The cumulative sum at the sample edges (sx pixels a sample), interpolated linearly
+        # at each pixel edge and counted from pixel edge 0: a gather, not a matrix product
+        # (twice as fast, and the same on any number of BLAS threads).
+        cum = np.zeros((f * n_rows, gc + 1), dtype=np.float32)
+        np.cumsum(rows, axis=1, out=cum[:, 1:])
+        cum *= np.float32(self.stride[1])
+        lo = np.take(cum, self._x_index, axis=1)
+        integral = np.take(cum, self._x_index + 1, axis=1)
+        integral -= lo
+        integral *= self._x_frac
+        integral += lo
+        integral -= integral[:, :1]
+        return GistMaps(integral.reshape(f, n_rows, -1), self.gist.grid, blank=False)

@@ -132,15 +132,22 @@ class GistMaps:
             All zero for a blank image.
         """
         n_cols = columns or self.grid[0]
-        rel = _cell_offsets(n_cols, window_width)
-        edges = np.asarray(lefts, dtype=np.int64)[:, None] + rel[None, :]  # (n, C + 1)
-        if edges.min() < 0 or edges.max() > self.width:
-            raise ValueError(f"window edges {edges.min()}..{edges.max()} leave the working image")
-        vals = self.integral[:, :, edges]  # (F, R, n, C + 1)
-        cells = (vals[..., 1:] - vals[..., :-1]) * _inverse_widths(n_cols, window_width)
-        d = np.ascontiguousarray(cells.transpose(2, 0, 3, 1)).reshape(len(edges), -1)
-        norm = np.linalg.norm(d, axis=1, keepdims=True)
-        return np.where(norm > _EPS, d / np.maximum(norm, _EPS), 0.0).astype(np.float32)
+        rel, _, uniform = _cell_widths(n_cols, window_width)
+        lefts = np.asarray(lefts, dtype=np.int64)
+        lo, hi = int(lefts.min()), int(lefts.max()) + window_width
+        if lo < 0 or hi > self.width:
+            raise ValueError(f"window edges {lo}..{hi} leave the working image")
+        f, r, _ = self.integral.shape
+        if uniform:  # every cell as wide: one gather from the cached cell means
+            idx = lefts[:, None] + rel[None, :-1]  # (n, C) left edge of each cell
+            cells = self._cell_means(uniform)[0][:, idx].reshape(f, r, len(lefts), n_cols)
+        else:
+            vals = self.integral[:, :, lefts[:, None] + rel[None, :]]  # (F, R, n, C + 1)
+            cells = (vals[..., 1:] - vals[..., :-1]) * _inverse_widths(n_cols, window_width)
+        d = cells.transpose(2, 0, 3, 1).reshape(len(lefts), -1)  # (n, F * C * R), row fastest
+        norm = np.sqrt(np.einsum("ij,ij->i", d, d))
+        inv = np.divide(1.0, norm, out=np.zeros_like(norm), where=norm > _EPS)
+        return np.asarray(d * inv[:, None], dtype=np.float32)
 
     def similarity_curve(
         self, keyframe: FloatArray, lefts: IntArray, window_width: int

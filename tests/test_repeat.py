@@ -65,6 +65,23 @@ def _assert_finite(result: RepeatResult) -> None:
     assert np.isfinite(values).all(), values
 
 
+def test_belief_localization_reports_each_segment_of_its_support(
+    route: Route, on_repeat: list[RepeatResult]
+) -> None:
+    """With the progress belief, each path's Localization holds one similarity per segment
+    around the belief's place (the best of the segment's taught frames), the place among them."""
+    assert route.paths[0].frame_coefficients is not None
+    for r in on_repeat:
+        assert r.place is not None
+        for p, path in zip(r.paths, route.paths, strict=True):
+            loc = p.localization
+            place_segment = int(np.searchsorted(path.start_frames, r.place, side="right") - 1)
+            assert loc.first <= place_segment < loc.first + loc.similarity.size
+            assert loc.first + loc.similarity.size <= path.n_segments
+            assert (loc.similarity <= 1.0).all() and (loc.similarity >= -1.0).all()
+            assert loc.segment == place_segment == p.segment
+
+
 def test_repeat_on_teach_frames(route: Route, on_teach: list[RepeatResult]) -> None:
     assert len(on_teach) == route.n_frames
     for p, path in enumerate(route.paths):

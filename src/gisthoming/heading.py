@@ -356,6 +356,28 @@ class HeadingSearcher:
             transformed=True,
         )
 
+    def heading_search_pair(
+        self, maps: GistMaps, segments: Sequence[int], nexts: Sequence[int],
+        keyframe_searches: Sequence[HeadingSearch],
+    ) -> tuple[list[HeadingSearch], list[HeadingSearch]]:
+        """:meth:`heading_searches` against ``segments`` and against ``nexts``, in one batch.
+
+        ``keyframe_searches`` are this frame's keyframe searches of ``segments``.
+        """
+        if self.uses_keyframes:
+            return list(keyframe_searches), self.keyframe_searches(maps, nexts)
+        n = len(self.windows)
+        both = search_headings(
+            maps,
+            [self._templates[p][i] for p, i in enumerate(segments)]
+            + [self._templates[p][i] for p, i in enumerate(nexts)],
+            list(self.windows) * 2,
+            similarity="normalized",
+            columns=self._columns,
+            transformed=True,
+        )
+        return both[:n], both[n:]
+
     def fuse(self, searches: Sequence[HeadingSearch]) -> float:
         """The paths' searches fused into one offset (working px), by ``repeat.fusion``."""
         if self.fusion == "combined":

@@ -467,17 +467,20 @@ class BeliefLocalizer:
                  aligned_to: tuple[int, Sequence[int]] | None = None) -> list[Localization]:
         """Weigh the belief by every path's view; each path answers where the belief is.
 
-        Each path scores its local window and every segment where the belief holds mass
+        Each path scores every taught frame where the belief holds mass
         (:meth:`~gisthoming.progress.ProgressFilter.support`). With ``a_j`` the angle between
         the path's view and taught frame j's reconstruction by its segment's eigensegment and
-        its own coefficients (:meth:`CandidateScorer.frame_similarity`; a route
-        without them: the segment's reconstruction of the view, the same for all its frames)
+        its own coefficients (:meth:`CandidateScorer.frame_similarity`; a route without them:
+        the segment's reconstruction of the view, the same for all its frames, over the
+        path's local window and the support)
         and ``a`` the smallest of them, frame j's log-likelihood is
         ``-(a_j^2 - a^2) / (2 max(view_spread_rad, a)^2)``: a view that no candidate explains
         well (other light, an obstacle) tells them apart less surely. The belief is weighed by
         the mean over paths; each path answers with the segment holding the median of the
         local window that holds most of the belief
-        (:meth:`~gisthoming.progress.ProgressFilter.window_median`).
+        (:meth:`~gisthoming.progress.ProgressFilter.window_median`); its
+        :class:`Localization` holds the best frame similarity of each segment of the support
+        (without frame coefficients: the segments' reconstruction similarities).
         """
         filt, scorer = self.filter, self.scorer
         a, b = filt.support()
@@ -486,22 +489,24 @@ class BeliefLocalizer:
         scored = []
         for p, path in enumerate(self.route.paths):
             seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
-            lo, hi = local_window(path, segments[p], scorer.behind, scorer.ahead)
-            lo, hi = min(lo, int(seg_of[0])), max(hi, int(seg_of[-1]) + 1)
-            width = scorer.windows[p].width
-            seg_lefts = scorer.lefts(maps, p, segments[p], lefts[p], (lo, hi))
-            views = maps.descriptors(seg_lefts, width)
-            loc = _best(lo, reconstruction_similarity(views, path.means[lo:hi],
-                                                      path.components[lo:hi]))
             coeffs = path.frame_coefficients
             if coeffs is not None and coeffs.shape[0] == self.route.n_frames:
                 # Each taught frame by its own reconstruction, the window where that frame's
-                # view appears: the place within a segment.
+                # view appears: the place within a segment. The path's Localization reports
+                # the best of each segment's frames (no segment-level scoring is needed).
                 sim = scorer.frame_similarity(
                     maps, p, segments[p], lefts[p], frames,
                     None if aligned_to is None else (aligned_to[0], aligned_to[1][p]))
                 angle = np.arccos(np.clip(sim, -1.0, 1.0))
+                firsts = np.flatnonzero(np.diff(seg_of, prepend=-1))  # each segment's first
+                loc = _best(int(seg_of[0]), np.maximum.reduceat(sim, firsts))
             else:
+                lo, hi = local_window(path, segments[p], scorer.behind, scorer.ahead)
+                lo, hi = min(lo, int(seg_of[0])), max(hi, int(seg_of[-1]) + 1)
+                seg_lefts = scorer.lefts(maps, p, segments[p], lefts[p], (lo, hi))
+                views = maps.descriptors(seg_lefts, scorer.windows[p].width)
+                loc = _best(lo, reconstruction_similarity(views, path.means[lo:hi],
+                                                          path.components[lo:hi]))
                 angle = np.arccos(np.clip(loc.similarity, -1.0, 1.0))[seg_of - lo]
             least = float(angle.min())
             ll += -(angle**2 - least**2) / (2 * max(self.spread, least) ** 2)

@@ -206,6 +206,7 @@ class Relocalizer:
         self.monitor = LostMonitor(config)
         self.windows = tuple(windows)
         self._lefts = [shifted_lefts(w) for w in self.windows]
+        self._all_lefts = np.concatenate(self._lefts)
         #: The search's answer after the last frame (None before the first).
         self.answer: SearchAnswer | None = None
         self._moved = True
@@ -230,8 +231,12 @@ class Relocalizer:
 
         ``travelled``: the distance driven since the last frame, in the belief's units.
         """
-        views = [maps.descriptors(lefts, w.width) for lefts, w in zip(self._lefts, self.windows,
-                                                                       strict=True)]
+        if len({w.width for w in self.windows}) == 1:  # one gather for every path's views
+            views = np.split(maps.descriptors(self._all_lefts, self.windows[0].width),
+                             len(self.windows))
+        else:
+            views = [maps.descriptors(lefts, w.width)
+                     for lefts, w in zip(self._lefts, self.windows, strict=True)]
         self.answer = self.search.update(self.index.fit(views), travelled)
         self._moved = travelled > 0
         return self.answer

@@ -93,7 +93,9 @@ class PathResult:
         The path's heading search as configured (template and similarity): curve over offsets
         (working-image pixels), weight, peak.
     localization : Localization
-        Reconstruction similarity of the compared segments.
+        Reconstruction similarity of the compared segments (with the progress belief and a
+        route that keeps its frames' coefficients: the best of each segment's taught frames
+        over the belief's support).
     confidence : float
         In [0, 1].
     progress : float
@@ -517,10 +519,7 @@ class Repeater:
         """Each path's heading search against its segment and against the next segment."""
         nexts = [min(i + 1, path.n_segments - 1) for path, i in zip(self.route.paths, segments,
                                                                     strict=True)]
-        current = self.heading.heading_searches(maps, segments, keyframe_searches)
-        ahead = (self.heading.keyframe_searches(maps, nexts) if self.heading.uses_keyframes
-                 else self.heading.heading_searches(maps, nexts, []))
-        return current, ahead
+        return self.heading.heading_search_pair(maps, segments, nexts, keyframe_searches)
 
     def _between_keyframes(self, place: int, segments: Sequence[int],
                            pair: tuple[list[HeadingSearch], list[HeadingSearch]]

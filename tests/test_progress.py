@@ -498,6 +498,45 @@ def test_predict_is_the_same_in_chunks_and_bounded_over_a_wide_belief(
     assert wide.belief.sum() == pytest.approx(1.0)
 
 
+@pytest.mark.parametrize("pace", [False, True])
+def test_a_compact_belief_on_a_long_route_works_on_its_frames_only(pace: bool) -> None:
+    """The filter's answers are those of the whole-route computation (the same filter told
+    before every step that any frame may hold mass), and its work stays near the belief."""
+    n = 50_000
+    def make() -> ProgressFilter:
+        if pace:
+            return pace_filter(n, 0.1, 1.5, 0.05)
+        return ProgressFilter(SPACING * np.arange(n), 0.1, start=(20_000, 20_010))
+    lean, whole = make(), make()
+    if pace:
+        lean.reset((20_000, 20_010))
+        whole.reset((20_000, 20_010))
+    rng = np.random.default_rng(4)
+    for k in range(40):
+        move = float(rng.uniform(0.5, 1.5)) * (1.0 if pace else SPACING)
+        a, b = lean.support()
+        first = a - (300 if k % 2 else 5)  # some views scored beyond the belief's frames
+        ll = -0.5 * ((np.arange(first, b + 5) - (20_005 + k)) / 3.0) ** 2  # near 20005 + k
+        for f in (lean, whole):
+            if f is whole:
+                _ = f.joint  # any frame may hold mass (reading the joint says so)
+            f.predict(move)
+            if f is whole:
+                _ = f.joint
+            if k % 3 != 2:
+                f.update(ll, first)
+        np.testing.assert_allclose(lean.belief, whole.belief, rtol=0, atol=1e-12)
+        assert lean.support() == whole.support()
+        assert lean.median == whole.median
+        starts = np.arange(0, n, 7)
+        assert lean.window_median(starts, 3) == whole.window_median(starts, 3)
+        assert lean.spread_m == pytest.approx(whole.spread_m, rel=1e-9)
+        assert lean.mass(n - 100, n) == whole.mass(n - 100, n) == 0.0
+        assert lean.mass(20_000, 20_100) == pytest.approx(whole.mass(20_000, 20_100), abs=1e-12)
+        lo, hi = lean._active
+        assert hi - lo < 200, (lo, hi)  # the work follows the belief, not the route
+
+
 def test_the_final_approach_counts_down_the_distance_driven(
     synthetic_runs: tuple[SyntheticRun, SyntheticRun],
 ) -> None:

@@ -576,7 +576,7 @@ class BeliefLocalizer:
         if self._views_at_end < END_VIEWS or per_frame <= 0 or self._end_zone_m <= 0:
             return False
         zone = max(1, math.ceil(self._end_zone_m / per_frame))
-        return bool(self.filter.belief[max(0, last + 1 - zone):].sum() >= 0.5)
+        return self.filter.mass(max(0, last + 1 - zone), last + 1) >= 0.5
 
     def remaining_m(self, full_speed: float) -> float | None:
         """Taught metres from :attr:`place` to the route's end.

@@ -131,12 +131,37 @@ class ProgressFilter:
         # at the first or last frame).
         mid = (s[1:] + s[:-1]) / 2
         self._edges = np.concatenate([[-np.inf], mid, [np.inf]])
-        #: Joint belief over rates and frames, shape (R, N), summing to 1.
-        self.joint = np.zeros((r.size, s.size))
+        # The joint belief over rates and frames, shape (R, N), summing to 1; exactly 0 outside
+        # the frames [lo, hi) of ``_active``, so that a frame's work is bounded by the belief's
+        # extent, not by the route's length (see :attr:`joint`).
+        self._joint = np.zeros((r.size, s.size))
+        self._active = (0, s.size)
         self.reset(start)
 
     def __len__(self) -> int:
         return int(self.distance.size)
+
+    @property
+    def joint(self) -> FloatArray:
+        """Joint belief over rates and frames, shape (R, N), summing to 1 (writable)."""
+        self._active = (0, len(self))  # the caller may write anywhere
+        return self._joint
+
+    def _part(self) -> tuple[int, FloatArray]:
+        """The first frame of the active range and the belief over it (shape (hi - lo,))."""
+        lo, hi = self._active
+        return lo, np.asarray(self._joint[:, lo:hi].sum(axis=0), dtype=np.float64)
+
+    def _cumulative(self) -> tuple[int, FloatArray]:
+        """The first active frame and the cumulative belief over the active frames."""
+        lo, part = self._part()
+        return lo, np.cumsum(part)
+
+    def mass(self, a: int, b: int) -> float:
+        """The belief's mass over taught frames ``[a, b)``."""
+        lo, hi = self._active
+        a, b = max(a, lo), min(b, hi)
+        return float(self._joint[:, a:b].sum()) if b > a else 0.0
 
     def reset(self, start: tuple[int, int]) -> None:
         """Spread the belief evenly over taught frames ``[a, b)`` (clipped to the route).
@@ -145,18 +170,24 @@ class ProgressFilter:
         """
         a = min(max(0, int(start[0])), len(self) - 1)
         b = min(max(a + 1, int(start[1])), len(self))
-        self.joint[:] = 0.0
-        self.joint[:, a:b] = self._rate_prior[:, None] / (b - a)
+        lo, hi = self._active
+        self._joint[:, lo:hi] = 0.0
+        self._joint[:, a:b] = self._rate_prior[:, None] / (b - a)
+        self._active = (a, b)
 
     @property
     def belief(self) -> FloatArray:
         """Probability of each taught frame, shape (N,) (the joint summed over rates)."""
-        return np.asarray(self.joint.sum(axis=0), dtype=np.float64)
+        out = np.zeros(len(self))
+        lo, part = self._part()
+        out[lo : lo + part.size] = part
+        return out
 
     @property
     def rate_belief(self) -> FloatArray:
         """Probability of each rate, shape (R,)."""
-        return np.asarray(self.joint.sum(axis=1), dtype=np.float64)
+        lo, hi = self._active
+        return np.asarray(self._joint[:, lo:hi].sum(axis=1), dtype=np.float64)
 
     def set_state(self, other: ProgressFilter) -> None:
         """Take ``other``'s belief, a filter over the same frames.
@@ -164,12 +195,13 @@ class ProgressFilter:
         Over other rates, the belief over the frames is kept and the rates start from their
         prior.
         """
-        if other.joint.shape[1] != self.joint.shape[1]:
+        if other._joint.shape[1] != self._joint.shape[1]:
             raise ValueError("set_state needs a filter over the same taught frames")
-        if other.joint.shape == self.joint.shape and np.array_equal(other.rates, self.rates):
-            self.joint[:] = other.joint
+        if other._joint.shape == self._joint.shape and np.array_equal(other.rates, self.rates):
+            self._joint[:] = other._joint
         else:
-            self.joint[:] = np.outer(self._rate_prior, other.belief)
+            self._joint[:] = np.outer(self._rate_prior, other.belief)
+        self._active = other._active
 
     def predict(self, travelled: float) -> None:
         """Move the belief ``travelled`` metres along the route (negative: backwards).
@@ -178,10 +210,12 @@ class ProgressFilter:
         prior, then rate r moves its part of the belief ``r * travelled``.
         """
         m = self.rate_change
+        first, last = self._active
         if m > 0 and self.rates.size > 1:
-            self.joint[:] = (1 - m) * self.joint + m * np.outer(self._rate_prior, self.belief)
+            part = self._joint[:, first:last]
+            part[:] = (1 - m) * part + m * np.outer(self._rate_prior, part.sum(axis=0))
         lo, hi = self.support(tail=1e-9)
-        w = self.joint[:, lo:hi]  # (R, K)
+        w = self._joint[:, lo:hi]  # (R, K)
         src = np.flatnonzero(w.any(axis=0))
         if src.size == 0:
             return
@@ -193,7 +227,13 @@ class ProgressFilter:
         # taken PREDICT_CHUNK at a time, so that memory stays bounded however wide the belief
         # is (e.g. spread evenly over long segments).
         reach = 6 * float(sigma.max())
-        moved = np.zeros_like(self.joint)
+        # Every destination lies in [dest_lo, dest_hi): the sources' reach either way.
+        low = float(self.distance[lo + src[0]] + d.min()) - reach
+        high = float(self.distance[lo + src[-1]] + d.max()) + reach
+        dest_lo = max(0, int(np.searchsorted(self._edges, low, side="right")) - 1)
+        dest_hi = min(len(self), max(int(np.searchsorted(self._edges, high, side="left")),
+                                     dest_lo + 1))
+        moved = np.zeros((self.rates.size, dest_hi - dest_lo))
         for first in range(0, src.size, PREDICT_CHUNK):
             chunk = src[first : first + PREDICT_CHUNK]
             centre = self.distance[lo + chunk][None, :] + d[:, None]  # (R, K)
@@ -204,9 +244,12 @@ class ProgressFilter:
             # Mass of source k landing in frame j: Phi((e_j+1 - c_k) / s) - Phi((e_j - c_k) / s).
             z = edges[None, None, :] - centre[:, :, None]  # (R, K, J + 1)
             cdf = np.where(sigma[:, None, None] > 0, ndtr(z / safe), (z > 0).astype(np.float64))
-            moved[:, a:b] += np.einsum("rk,rkj->rj", w[:, first : first + PREDICT_CHUNK],
-                                       np.diff(cdf, axis=2))
-        self.joint[:] = moved
+            moved[:, a - dest_lo : b - dest_lo] += np.einsum(
+                "rk,rkj->rj", w[:, first : first + PREDICT_CHUNK], np.diff(cdf, axis=2))
+        old_lo, old_hi = self._active
+        self._joint[:, old_lo:old_hi] = 0.0
+        self._joint[:, dest_lo:dest_hi] = moved
+        self._active = (dest_lo, dest_hi)
         self._normalize()
 
     def update(self, log_likelihood: NDArray[np.floating], first: int) -> None:
@@ -219,26 +262,30 @@ class ProgressFilter:
         if ll.size == 0 or not np.isfinite(ll).any():
             return
         ll = np.where(np.isfinite(ll), ll, np.nanmin(np.where(np.isfinite(ll), ll, np.nan)))
-        full = np.full(len(self), float(ll.min()))
-        full[first : first + ll.size] = ll
-        w = self.joint * np.exp(full - full.max())[None, :]
+        lo, hi = self._active  # the belief is 0 elsewhere, whatever the weight
+        full = np.full(hi - lo, float(ll.min()))
+        a, b = max(first, lo), min(first + ll.size, hi)
+        if b > a:
+            full[a - lo : b - lo] = ll[a - first : b - first]
+        w = self._joint[:, lo:hi] * np.exp(full - float(ll.max()))[None, :]
         if w.sum() <= 0 or not np.isfinite(w.sum()):
             return  # evidence contradicts the belief completely: keep the prediction
-        self.joint[:] = w
+        self._joint[:, lo:hi] = w
         self._normalize()
 
     def support(self, tail: float = TAIL_MASS) -> tuple[int, int]:
         """Frames ``[a, b)`` holding all but ``tail`` of the belief at either end."""
-        c = np.cumsum(self.belief)
+        lo, c = self._cumulative()
         total = float(c[-1])
-        a = int(np.searchsorted(c, tail * total, side="right"))
-        b = int(np.searchsorted(c, (1.0 - tail) * total, side="left")) + 1
+        a = lo + int(np.searchsorted(c, tail * total, side="right"))
+        b = lo + int(np.searchsorted(c, (1.0 - tail) * total, side="left")) + 1
         return min(a, len(self) - 1), min(max(b, a + 1), len(self))
 
     @property
     def median(self) -> int:
         """The frame at which the belief's cumulative mass reaches one half."""
-        return min(int(np.searchsorted(np.cumsum(self.belief), 0.5, side="left")), len(self) - 1)
+        lo, c = self._cumulative()
+        return min(lo + int(np.searchsorted(c, 0.5, side="left")), len(self) - 1)
 
     def window_median(self, starts: NDArray[np.integer], span: int) -> int:
         """The median within the ``span`` consecutive bins that hold the most belief.
@@ -264,22 +311,31 @@ class ProgressFilter:
         """
         n = len(self)
         edges = np.append(np.clip(np.asarray(starts, dtype=np.int64), 0, n), n)
-        c = np.concatenate([[0.0], np.cumsum(self.belief)])
+        first, part = self._cumulative()
+        # c[e]: the mass of frames [0, e), from the active frames' cumulative sum.
+        part = np.concatenate([[0.0], part])
+        at = np.clip(edges - first, 0, part.size - 1)
+        c_edges = part[at]
         k = max(1, min(int(span), edges.size - 1))
-        mass = c[edges[k:]] - c[edges[:-k]]  # window of bins s .. s + k - 1
+        mass = c_edges[k:] - c_edges[:-k]  # window of bins s .. s + k - 1
         s = int(np.argmax(mass))
         lo, hi = int(edges[s]), int(edges[s + k])
         a, b = self.support()
         if (lo <= a and b <= hi) or hi <= lo:
             return self.median
-        half = c[lo] + 0.5 * (c[hi] - c[lo])
-        return min(max(int(np.searchsorted(c, half, side="left")) - 1, lo), hi - 1)
+        c_lo, c_hi = float(c_edges[s]), float(c_edges[s + k])
+        half = c_lo + 0.5 * (c_hi - c_lo)
+        # The first e with c[e] >= half, minus one (as a search of the whole cumulative sum).
+        e = first + int(np.searchsorted(part, half, side="left")) if half > 0 else 0
+        return min(max(e - 1, lo), hi - 1)
 
     @property
     def spread_m(self) -> float:
         """Standard deviation of the belief, in metres of taught distance."""
-        mean = float(self.belief @ self.distance)
-        return math.sqrt(max(0.0, float(self.belief @ (self.distance - mean) ** 2)))
+        lo, part = self._part()
+        s = self.distance[lo : lo + part.size]
+        mean = float(part @ s)
+        return math.sqrt(max(0.0, float(part @ (s - mean) ** 2)))
 
     @property
     def rate(self) -> float:
@@ -287,9 +343,11 @@ class ProgressFilter:
         return float(self.rate_belief @ self.rates)
 
     def _normalize(self) -> None:
-        total = float(self.joint.sum())
+        lo, hi = self._active
+        part = self._joint[:, lo:hi]
+        total = float(part.sum())
         if total > 0 and math.isfinite(total):
-            self.joint /= total
+            part /= total
 
 
 #: Spacing of the pace hypotheses of :func:`pace_filter`, in log pace (about 4 %).

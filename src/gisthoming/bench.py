@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gisthoming.config import Config, GistConfig
+from gisthoming.gistmaps import GistMaps
 from gisthoming.repeat import Repeater
 from gisthoming.routefile import route_size_report, save_route
 from gisthoming.synthetic import CorridorWorld, repeat_run, teach_run
@@ -116,8 +117,11 @@ def run_benchmark(frames: int = 60, reference_frames: int = 12) -> dict[str, Any
     stages = {
         "working_image_ms": statistics.median(_time(lambda: working_image(frame, cfg.image), 30)),
         "gist_maps_ms": statistics.median(_time(lambda: rep.extractor.maps(working), 30)),
+        # A fresh GistMaps of the same integral every time: the cells' means, cached per maps
+        # object, are computed once a frame in a real step.
         "search_localize_control_ms": statistics.median(
-            _time(lambda: rep.step_maps(maps, crop, frame.shape[1]), 30)
+            _time(lambda: rep.step_maps(GistMaps(maps.integral, maps.grid, maps.blank), crop,
+                                        frame.shape[1]), 30)
         ),
     }
     repeat_med = statistics.median(fast["repeat_ms"])

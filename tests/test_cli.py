@@ -1312,3 +1312,19 @@ def test_teach_refuses_a_huge_or_truncated_image_in_one_line(
                                                          result["stderr"]), mentions=mentions)
     assert str(bad) in line and result["peak_mb"] < 500, result
     assert not (tmp_path / "r.route").exists()
+
+
+@pytest.mark.slow
+def test_bench_measures_every_stage_and_prints_them() -> None:
+    """A short run of the benchmark: every figure present, positive, and in the report."""
+    from gisthoming.bench import format_report, run_benchmark
+
+    r = run_benchmark(frames=12, reference_frames=3)
+    assert r["frames"] == 12 and r["reference_frames"] == 3
+    for key in ("repeat_ms_median", "repeat_motion_ms_median", "repeat_window_ms_median",
+                "reference_repeat_ms_median", "teach_ms_median", "speedup"):
+        assert r[key] > 0, key
+    assert set(r["stages"]) == {"working_image_ms", "gist_maps_ms", "search_localize_control_ms"}
+    assert all(v > 0 for v in r["stages"].values())
+    text = format_report(r)
+    assert f"{r['repeat_ms_median']:.2f} ms" in text and "search+localize+control" in text

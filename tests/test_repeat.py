@@ -662,3 +662,25 @@ def test_thesis_repeater_is_algorithm2_as_printed(
         moved += [loc.segment for _, loc in printed] != segments
         segments = [loc.segment for _, loc in printed]
     assert moved > 5
+
+
+def test_kept_reconstructions_are_the_frames_own(route: Route) -> None:
+    """The scorer's kept range of reconstructions gives each frame's own, wherever the frames
+    asked for lie against it (inside, past either end, at the route's ends, not contiguous)."""
+    from gisthoming.eigensegment import frame_reconstructions
+
+    scorer = Repeater(route).localizer.scorer
+    n = route.n_frames
+    for p, path in enumerate(route.paths):
+        for a, b in [(10, 20), (12, 18), (0, 5), (n - 6, n), (5, 60), (n // 2, n // 2 + 1)]:
+            frames = np.arange(a, min(b, n))
+            seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
+            assert path.frame_coefficients is not None
+            want = frame_reconstructions(path.means[seg_of], path.components[seg_of],
+                                         path.frame_coefficients[frames])
+            np.testing.assert_array_equal(scorer._reconstructions(p, frames), want)
+        frames = np.array([3, 9, 4])
+        seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
+        want = frame_reconstructions(path.means[seg_of], path.components[seg_of],
+                                     path.frame_coefficients[frames])
+        np.testing.assert_array_equal(scorer._reconstructions(p, frames), want)

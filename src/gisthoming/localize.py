@@ -116,6 +116,11 @@ def keyframe_similarity(descriptor: FloatArray, path: PathModel) -> NDArray[np.f
     return (path.keyframes.astype(np.float64) @ descriptor.astype(np.float64)) / n
 
 
+#: Taught frames either side of the belief's support whose reconstructions are kept for the
+#: next steps (:meth:`CandidateScorer.frame_similarity`).
+RECON_MARGIN = 32
+
+
 def _best(lo: int, sims: NDArray[np.float64]) -> Localization:
     return Localization(lo + int(np.argmax(sims)), lo, sims)
 
@@ -145,6 +150,36 @@ class CandidateScorer:
         # motion).
         self._frame_yaw_px = rotation_px(route, px_per_rad)
         self._yaw_px = [self._frame_yaw_px[p.start_frames] for p in route.paths]
+        # Each path's taught frames' reconstructions over a range of frames around the last
+        # ones asked for (first frame, rows): the belief's support moves a frame or so a step.
+        self._recon: list[tuple[int, FloatArray] | None] = [None] * route.n_paths
+
+    def _reconstructions(self, p: int, frames: IntArray) -> FloatArray:
+        """Path p's reconstructions of taught ``frames``, shape (n, D).
+
+        As :func:`~gisthoming.eigensegment.frame_reconstructions`, from the kept range where
+        it covers contiguous ``frames``.
+        """
+        path = self.route.paths[p]
+        assert path.frame_coefficients is not None
+        a, b = int(frames[0]), int(frames[-1]) + 1
+        contiguous = b - a == frames.size
+        cached = self._recon[p]
+        if contiguous and cached is not None and cached[0] <= a and b <= cached[0] + len(
+                cached[1]):
+            return cached[1][a - cached[0] : b - cached[0]]
+        if contiguous:  # a range of frames either side, for the next steps
+            lo, hi = max(0, a - RECON_MARGIN), min(self.route.n_frames, b + RECON_MARGIN)
+            span = np.arange(lo, hi)
+        else:
+            span = frames
+        seg_of = np.searchsorted(path.start_frames, span, side="right") - 1
+        recon = frame_reconstructions(path.means[seg_of], path.components[seg_of],
+                                      path.frame_coefficients[span])
+        if not contiguous:
+            return recon
+        self._recon[p] = (lo, recon)
+        return recon[a - lo : b - lo]
 
     def window_lefts(self, keyframe_searches: Sequence[HeadingSearch], fused: float
                      ) -> list[int]:
@@ -206,10 +241,8 @@ class CandidateScorer:
         ndarray, shape (n,)
         """
         path, w = self.route.paths[p], self.windows[p]
-        assert path.frame_coefficients is not None
         seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
-        recon = frame_reconstructions(path.means[seg_of], path.components[seg_of],
-                                      path.frame_coefficients[frames])
+        recon = self._reconstructions(p, frames)
         if not self.aligned:
             lefts = np.array([left], dtype=np.int64)
             return np.asarray(maps.similarity_curves(recon, lefts, w.width)[:, 0], np.float64)

@@ -210,9 +210,9 @@ class ProgressFilter:
         prior, then rate r moves its part of the belief ``r * travelled``.
         """
         m = self.rate_change
-        first, last = self._active
+        act_lo, act_hi = self._active
         if m > 0 and self.rates.size > 1:
-            part = self._joint[:, first:last]
+            part = self._joint[:, act_lo:act_hi]
             part[:] = (1 - m) * part + m * np.outer(self._rate_prior, part.sum(axis=0))
         lo, hi = self.support(tail=1e-9)
         w = self._joint[:, lo:hi]  # (R, K)
@@ -246,8 +246,7 @@ class ProgressFilter:
             cdf = np.where(sigma[:, None, None] > 0, ndtr(z / safe), (z > 0).astype(np.float64))
             moved[:, a - dest_lo : b - dest_lo] += np.einsum(
                 "rk,rkj->rj", w[:, first : first + PREDICT_CHUNK], np.diff(cdf, axis=2))
-        old_lo, old_hi = self._active
-        self._joint[:, old_lo:old_hi] = 0.0
+        self._joint[:, act_lo:act_hi] = 0.0
         self._joint[:, dest_lo:dest_hi] = moved
         self._active = (dest_lo, dest_hi)
         self._normalize()

@@ -679,8 +679,8 @@ def test_kept_reconstructions_are_the_frames_own(route: Route) -> None:
             want = frame_reconstructions(path.means[seg_of], path.components[seg_of],
                                          path.frame_coefficients[frames])
             np.testing.assert_array_equal(scorer._reconstructions(p, frames), want)
-        frames = np.array([3, 9, 4])
-        seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
-        want = frame_reconstructions(path.means[seg_of], path.components[seg_of],
-                                     path.frame_coefficients[frames])
-        np.testing.assert_array_equal(scorer._reconstructions(p, frames), want)
+        for frames in (np.array([3, 9, 4]), np.array([10, 12, 11, 13])):
+            seg_of = np.searchsorted(path.start_frames, frames, side="right") - 1
+            want = frame_reconstructions(path.means[seg_of], path.components[seg_of],
+                                         path.frame_coefficients[frames])
+            np.testing.assert_array_equal(scorer._reconstructions(p, frames), want)

@@ -163,7 +163,7 @@ class CandidateScorer:
         path = self.route.paths[p]
         assert path.frame_coefficients is not None
         a, b = int(frames[0]), int(frames[-1]) + 1
-        contiguous = b - a == frames.size
+        contiguous = b - a == frames.size and bool((np.diff(frames) == 1).all())
         cached = self._recon[p]
         if contiguous and cached is not None and cached[0] <= a and b <= cached[0] + len(
                 cached[1]):

@@ -206,7 +206,9 @@ class Relocalizer:
         self.monitor = LostMonitor(config)
         self.windows = tuple(windows)
         self._lefts = [shifted_lefts(w) for w in self.windows]
-        self._all_lefts = np.concatenate(self._lefts)
+        # Windows of one width: every path's views in one gather (np.split gives them back).
+        self._all_lefts = (np.concatenate(self._lefts)
+                           if len({w.width for w in self.windows}) == 1 else None)
         #: The search's answer after the last frame (None before the first).
         self.answer: SearchAnswer | None = None
         self._moved = True
@@ -231,7 +233,7 @@ class Relocalizer:
 
         ``travelled``: the distance driven since the last frame, in the belief's units.
         """
-        if len({w.width for w in self.windows}) == 1:  # one gather for every path's views
+        if self._all_lefts is not None:
             views = np.split(maps.descriptors(self._all_lefts, self.windows[0].width),
                              len(self.windows))
         else:

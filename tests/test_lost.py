@@ -7,7 +7,7 @@ import pytest
 
 from gisthoming.config import Config, RelocalizeConfig, SafetyConfig
 from gisthoming.loop import Action, RobotLoop
-from gisthoming.lost import CREEP_FIT, LostMonitor, State
+from gisthoming.lost import CREEP_FIT, CREEP_KEEP_FIT, LostMonitor, State
 from gisthoming.relocalize import RouteIndex, SearchAnswer, SequenceSearch
 from gisthoming.repeat import Repeater
 from gisthoming.route import Route
@@ -137,21 +137,28 @@ def test_the_index_scores_each_segment_by_its_best_shift() -> None:
 
 # --- in the Repeater and the robot loop --------------------------------------------------------
 
-def test_start_anywhere_stands_still_until_the_place_is_found(
+def test_start_anywhere_stands_or_creeps_until_the_place_is_found(
         moving_route: Route, synthetic_runs: tuple[SyntheticRun, SyntheticRun]) -> None:
     frames = synthetic_runs[1].frames
     rep = Repeater(moving_route)
     rep.reset(anywhere=True)
+    assert rep.relocalizer is not None and rep.relocalizer.unplaced
+    other = Repeater(moving_route)  # new settings mid-run keep it
+    other.take_state(rep)
+    assert other.relocalizer is not None and other.relocalizer.unplaced
     start = 30
     states, places = [], []
     for k, image in enumerate(frames[start:start + 20]):
         res = rep.step(image, stamp=0.1 * k)
         states.append(res.state)
         places.append(res.place)
-        if res.state in ("lost", "relocalizing"):
+        if res.state == "relocalizing":
             assert res.command.linear == 0.0 and res.command.angular == 0.0
+        elif res.state == "lost":  # creeping on where the views fit the route, else standing
+            assert res.command.linear in (0.0, pytest.approx(rep.config.relocalize.start_speed))
     assert states[0] in ("lost", "relocalizing")
     assert "tracking" in states
+    assert not rep.relocalizer.unplaced  # found: a later lost state stands (search_speed 0)
     found = states.index("tracking")
     assert found <= 10
     # The repeat run's frame q shows about the teach run's frame q (same speed, same start).
@@ -218,12 +225,35 @@ def test_a_lost_robot_creeps_on_only_where_the_views_fit_the_route(
     step = loop.step(noise, stamp=0.1)
     assert step.action is Action.LOST and rep.relocalizer.answer.score < CREEP_FIT
     assert step.command.linear == 0.0
-    # Off by default: a lost robot stands still.
+    # Off by default: a lost robot stands still ...
     still = Repeater(moving_route, relocalize=RelocalizeConfig(margin=100.0))
     still.relocalize()
     step = RobotLoop(still, SafetyConfig(min_confidence=0.0)).step(synthetic_runs[1].frames[10],
                                                                   stamp=0.0)
     assert step.action is Action.LOST and step.command.linear == 0.0
+    # ... but one started anywhere creeps on at start_speed (0.1 m/s by default) until found,
+    # and stands with start_speed 0.
+    for start_speed in (0.1, 0.0):
+        rep = Repeater(moving_route, relocalize=RelocalizeConfig(margin=100.0,
+                                                                 start_speed=start_speed))
+        rep.reset(anywhere=True)
+        step = RobotLoop(rep, SafetyConfig(min_confidence=0.0)).step(
+            synthetic_runs[1].frames[10], stamp=0.0)
+        assert step.action is Action.LOST
+        assert step.command.linear == pytest.approx(start_speed)
+
+
+def test_a_creeping_robot_goes_on_through_views_that_fit_a_little_less(
+        moving_route: Route) -> None:
+    rep = Repeater(moving_route, relocalize=RelocalizeConfig(search_speed=0.1))
+    reloc = rep.relocalizer
+    assert reloc is not None
+    reloc.force()
+    assert CREEP_KEEP_FIT < 0.25 < CREEP_FIT < 0.35
+    # It sets off only where the views fit by CREEP_FIT, and stops below CREEP_KEEP_FIT.
+    for score, speed in ((0.25, 0.0), (0.35, 0.1), (0.25, 0.1), (0.15, 0.0), (0.25, 0.0)):
+        reloc.answer = SearchAnswer(3, score, 0.0)
+        assert reloc.creep_speed() == pytest.approx(speed), score
 
 
 def test_relocalize_settings_are_checked() -> None:
@@ -231,6 +261,7 @@ def test_relocalize_settings_are_checked() -> None:
 
     for key, bad in (("relocalize.margin", 0.0), ("relocalize.memory_frames", 0.5),
                      ("relocalize.lost_frames", 0), ("relocalize.search_turn", -1.0),
-                     ("relocalize.search_speed", -0.1)):
+                     ("relocalize.search_speed", -0.1), ("relocalize.start_speed", -0.1),
+                     ("relocalize.start_speed", float("nan"))):
         with pytest.raises(ConfigError, match=key):
             Config().replace(**{key: bad})

@@ -570,8 +570,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="below this confidence the robot is lost and stops (default 0.2)")
     r.add_argument("--start", choices=("start", "anywhere"), default="start",
                    help="anywhere: the frames may begin anywhere along the route; the robot "
-                   "stands (or creeps on, --search-speed) until the whole-route search finds "
-                   "the place (default: at the route's start, or --start-segment)")
+                   "creeps on where its views fit the route (relocalize.start_speed, 0.1 m/s; "
+                   "0: it stands) until the whole-route search finds the place (default: at "
+                   "the route's start, or --start-segment)")
     r.add_argument("--search-speed", type=float, metavar="M/S",
                    help="a lost robot creeps on at this speed where its views fit the route, "
                    "to see views that tell look-alike places apart "

@@ -451,6 +451,10 @@ class RelocalizeConfig:
     search_speed: float = option(0.0, "m/s the robot creeps forward while lost, steered by the "
                                       "views' heading at the search's best place, where the "
                                       "views fit the route there (0: it stands still)")
+    start_speed: float = option(0.1, "m/s a robot started anywhere on the route creeps "
+                                     "forward, as with search_speed, until it has first found "
+                                     "its place (0: it stands still; a robot that becomes "
+                                     "lost later moves at search_speed)")
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first bad value."""
@@ -472,6 +476,9 @@ class RelocalizeConfig:
         if not (math.isfinite(self.search_speed) and 0 <= self.search_speed <= 10):
             raise ConfigError(f"relocalize.search_speed must be in [0, 10] m/s, got "
                               f"{self.search_speed}")
+        if not (math.isfinite(self.start_speed) and 0 <= self.start_speed <= 10):
+            raise ConfigError(f"relocalize.start_speed must be in [0, 10] m/s, got "
+                              f"{self.start_speed}")
 
 
 SECTIONS: dict[str, type[Any]] = {

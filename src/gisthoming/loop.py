@@ -91,8 +91,9 @@ def structure(working: NDArray[np.float32]) -> float:
     detail = small - cv2.GaussianBlur(small, (0, 0), STRUCTURE_SIGMA_PX / 2)
     # A floor on the contrast (0.1 % of the grey level): float rounding in a flat image is
     # no structure.
-    contrast = max(float(small.std()), 1e-3 * max(1.0, abs(hi), abs(lo)))
-    return float(detail.std()) / contrast
+    # cv2.meanStdDev: the population standard deviation as np.std, in a fifth of the time.
+    contrast = max(float(cv2.meanStdDev(small)[1][0, 0]), 1e-3 * max(1.0, abs(hi), abs(lo)))
+    return float(cv2.meanStdDev(detail)[1][0, 0]) / contrast
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,12 @@ state             when                                                        th
                   anywhere, or a relocalization was asked for), and no place   on the spot at
                   on the route stands out by the margin yet                    ``search_turn``,
                                                                                or creeps on at
-                                                                               ``search_speed``)
+                                                                               ``search_speed``;
+                                                                               started anywhere
+                                                                               and not yet
+                                                                               found, it creeps
+                                                                               on at
+                                                                               ``start_speed``)
 ``relocalizing``  a place stands out: the belief is seeded there and must     stops
                   agree with the search for ``relocalize.confirm_frames``
                   frames (while the robot moves, frames in which the place
@@ -56,6 +61,11 @@ from gisthoming.route import Route
 #: route there, clearly better than a typical place on it, even if they look as much like
 #: another place.
 CREEP_FIT = 0.3
+
+#: The fit below which a creeping robot stops: once on its way it drives through views that
+#: fit a little less than those it set off on, and stops where they fit almost no place (a
+#: robot that stops sees the same view for ever).
+CREEP_KEEP_FIT = 0.2
 
 #: Horizontal shifts of the paths' windows at which the views are scored, as fractions of a
 #: window's width (the robot's heading is not known when it is lost).
@@ -212,21 +222,31 @@ class Relocalizer:
         #: The search's answer after the last frame (None before the first).
         self.answer: SearchAnswer | None = None
         self._moved = True
+        #: Started anywhere on the route and not yet tracking since (``start_speed`` applies).
+        self.unplaced = False
+        #: Creeping on at the last frame (it goes on down to :data:`CREEP_KEEP_FIT`).
+        self._creeping = False
 
     @property
     def state(self) -> State:
         """The monitor's state."""
         return self.monitor.state
 
-    def reset(self, lost: bool = False, reason: str = "") -> None:
-        """Forget the views; start tracking, or lost."""
+    def reset(self, lost: bool = False, reason: str = "", anywhere: bool = False) -> None:
+        """Forget the views; start tracking, or lost.
+
+        ``anywhere``: started anywhere on the route (lost, and :attr:`unplaced` until tracking).
+        """
         self.search.reset()
-        self.monitor.reset(lost, reason)
+        self.monitor.reset(lost or anywhere, reason)
         self.answer = None
+        self.unplaced = anywhere
+        self._creeping = False
 
     def force(self, reason: str = "lost: a relocalization was asked for") -> None:
         """Search the whole route now: lost until a place stands out (the views are kept)."""
         self.monitor.reset(True, reason)
+        self._creeping = False
 
     def observe(self, maps: GistMaps, travelled: float) -> SearchAnswer:
         """Score a frame's views against the whole route and update the sequence search.
@@ -243,21 +263,34 @@ class Relocalizer:
         self._moved = travelled > 0
         return self.answer
 
-    def creep_speed(self) -> float:
-        """The forward speed (m/s) of a lost robot (0 unless ``search_speed`` is set).
+    @property
+    def lost_speed(self) -> float:
+        """The speed (m/s) at which a lost robot creeps on where its views fit the route.
 
-        ``search_speed`` where the search's best place fits the views by at least
-        :data:`CREEP_FIT`, else 0.
+        ``search_speed``, or at least ``start_speed`` while :attr:`unplaced` (0: it stands).
+        """
+        speed = self.config.search_speed
+        return max(speed, self.config.start_speed) if self.unplaced else speed
+
+    def creep_speed(self) -> float:
+        """The forward speed (m/s) of a lost robot now.
+
+        :attr:`lost_speed` (0 unless ``search_speed`` is set, or the robot was started anywhere
+        and has not been tracking since: ``start_speed``) where the search's best place fits
+        the views by at least :data:`CREEP_FIT` (a robot already creeping: at least
+        :data:`CREEP_KEEP_FIT`), else 0.
 
         Views that alias between places of the route fit each of them well, so they steer a
         robot along the route wherever on it it is; driving on shows it new views, one of
         which may tell the places apart, where a robot standing still sees the same view
         for ever. Views that fit nowhere (an obstacle, a place off the route) stop it.
         """
-        speed = self.config.search_speed
+        speed = self.lost_speed
         if speed <= 0 or self.state is not State.LOST or self.answer is None:
+            self._creeping = False
             return 0.0
-        return speed if self.answer.score >= CREEP_FIT else 0.0
+        self._creeping = self.answer.score >= (CREEP_KEEP_FIT if self._creeping else CREEP_FIT)
+        return speed if self._creeping else 0.0
 
     def decide(self, place: int, window: tuple[int, int]) -> Decision:
         """The monitor's decision.
@@ -266,8 +299,13 @@ class Relocalizer:
         segments ``[lo, hi)`` of the local window around it.
         """
         assert self.answer is not None, "observe a frame first"
-        return self.monitor.update(self.answer, window,
-                                   self.search.best_in(place - 1, place + 2), self._moved)
+        decision = self.monitor.update(self.answer, window,
+                                       self.search.best_in(place - 1, place + 2), self._moved)
+        if decision.state is State.TRACKING:
+            self.unplaced = False
+        if decision.state is not State.LOST:
+            self._creeping = False
+        return decision
 
 
 def shifted_lefts(window: Window) -> NDArray[np.int64]:

@@ -302,8 +302,11 @@ class Repeater:
         ``anywhere`` (with a progress belief only, see :attr:`uses_motion` and
         :attr:`estimates_pace`): the robot may be anywhere along the route; the belief starts
         even over the whole route, and the first frames find the place among all segments.
-        With :attr:`relocalizer` the robot starts ``lost``: it stands while the whole-route
-        search finds the place (the belief follows the search's best place meanwhile).
+        With :attr:`relocalizer` the robot starts ``lost`` while the whole-route search finds
+        the place (the belief follows the search's best place meanwhile); it creeps on at
+        ``relocalize.start_speed`` where its views fit the route (a robot standing still
+        sees one view, which may look as much like another place of the route for ever),
+        until it is first tracking.
         """
         self.segments = [min(max(0, segment), p.n_segments - 1) for p in self.route.paths]
         self.finished = False
@@ -313,7 +316,7 @@ class Repeater:
         self._last_stamp: float | None = None
         self.localizer.reset(self.segments, anywhere)
         if self.relocalizer is not None:
-            self.relocalizer.reset(lost=anywhere,
+            self.relocalizer.reset(anywhere=anywhere,
                                    reason="lost: started anywhere on the route" if anywhere
                                    else "")
 
@@ -384,6 +387,7 @@ class Repeater:
             ours.search.weight, ours.answer = old.search.weight, old.answer
             ours.monitor.state, ours.monitor.count = old.monitor.state, old.monitor.count
             ours.monitor.reason = old.monitor.reason
+            ours.unplaced = old.unplaced
 
     @property
     def uses_motion(self) -> bool:

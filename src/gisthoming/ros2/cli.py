@@ -58,9 +58,10 @@ def _repeat_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float,
                    help="forward speed in m/s (control.forward_speed, default 0.3)")
     p.add_argument("--start", choices=("start", "anywhere"),
-                   help="anywhere: the robot may be anywhere along the route; it stands (or "
-                   "creeps on at relocalize.search_speed) until the whole-route search finds "
-                   "its place (default: the route's start)")
+                   help="anywhere: the robot may be anywhere along the route; it creeps on "
+                   "where its views fit the route (relocalize.start_speed, 0.1 m/s; 0: it "
+                   "stands) until the whole-route search finds its place (default: the route's "
+                   "start)")
     p.add_argument("--start-segment", type=int, metavar="N",
                    help="start at segment N of the route (default 0)")
 

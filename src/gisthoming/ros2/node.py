@@ -561,8 +561,9 @@ class GisthomingNode(Node):
                                 "route is repeated without the progress belief")
         else:
             response.success = True
-            speed = self.repeater.config.relocalize.search_speed
-            doing = ("creeps on where its views fit the route" if speed > 0 else "stands")
+            reloc = self.repeater.relocalizer
+            creeps = reloc is not None and reloc.lost_speed > 0
+            doing = "creeps on where its views fit the route" if creeps else "stands"
             response.message = (f"lost: searching the whole route; the robot {doing} until "
                                 "the place is found and confirmed")
         self.get_logger().info(f"relocalize: {response.message}")

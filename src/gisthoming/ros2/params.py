@@ -40,8 +40,9 @@ NODE_PARAMETERS: dict[str, tuple[Any, str]] = {
                                  "(teleop); linear.x and angular.z are recorded with each frame "
                                  "as the taught motion ('' = none: a camera-only route)"),
     "start": ("start", "repeat mode: start (at the route's start, or start_segment) or anywhere "
-                       "(the robot stands, or creeps on at relocalize.search_speed, until "
-                       "the whole-route search finds its place)"),
+                       "(the robot creeps on at relocalize.start_speed where its views fit "
+                       "the route, or stands with 0, until the whole-route search finds its "
+                       "place)"),
     "start_segment": (0, "repeat mode: the segment the robot starts in (with start 'start')"),
 }  # fmt: skip
 

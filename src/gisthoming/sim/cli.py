@@ -117,7 +117,8 @@ def add_subcommand(sub: Any) -> None:
                    help="--kidnap forward, back, or either (drawn per trial; default)")
     s.add_argument("--start", choices=("start", "anywhere"), default="start",
                    help="anywhere: start each trial at a random place along the route, the robot "
-                   "not told where (default: at the route's start)")
+                   "not told where; it creeps on until found (relocalize.start_speed) "
+                   "(default: at the route's start)")
     s.add_argument("--search-speed", type=float, metavar="M/S",
                    help="a lost robot creeps on at this speed where its views fit the route, "
                    "to see views that tell look-alike places apart "

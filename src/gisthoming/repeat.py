@@ -387,7 +387,7 @@ class Repeater:
             ours.search.weight, ours.answer = old.search.weight, old.answer
             ours.monitor.state, ours.monitor.count = old.monitor.state, old.monitor.count
             ours.monitor.reason = old.monitor.reason
-            ours.unplaced = old.unplaced
+            ours.unplaced, ours._creeping = old.unplaced, old._creeping
 
     @property
     def uses_motion(self) -> bool:
